@@ -1,0 +1,257 @@
+"""Frame conversions (world ENU / body FLU <-> MAVLink NED / FRD), the planner's tilt angles, and thrust scaling.
+
+Conventions (DESIGN.md, "Frames"):
+
+- World ENU (x east, y north, z up), body FLU (x forward, y left, z up). MAVLink uses NED and FRD.
+  A vector in NED is (y_enu, x_enu, -z_enu); a body vector in FRD is (x_flu, -y_flu, -z_flu).
+- Quaternions are (w, x, y, z), Hamilton product, and a quaternion ``q_a_b`` rotates vectors from frame b into
+  frame a (v_a = q_a_b * v_b * q_a_b^-1).  So q_ned_frd = q_ned_enu * q_enu_flu * q_flu_frd, which is what
+  SET_ATTITUDE_TARGET / ATTITUDE_QUATERNION carry.
+- The planner's tilt angles (paper eq. 4): the thrust direction in the world is
+  d = [sin(pitch), -sin(roll) cos(pitch), cos(roll) cos(pitch)], independent of yaw; the attitude for
+  (roll, pitch, yaw) is R = Rx(roll) Ry(pitch) Rz(yaw) (body FLU -> world ENU), so R e3 == d.
+  ``yaw_from_attitude`` is the yaw of that same decomposition, so attitude_from_tilt round-trips exactly.
+
+Everything here is pure numpy; vector functions accept (..., 3) arrays and quaternion functions (..., 4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+_SQRT_HALF = math.sqrt(0.5)
+
+# q_ned_enu: a 180 deg rotation about the axis (1, 1, 0)/sqrt(2) swaps x/y and flips z.
+Q_NED_ENU = np.array([0.0, _SQRT_HALF, _SQRT_HALF, 0.0])
+# q_flu_frd: a 180 deg rotation about body x flips y and z.
+Q_FLU_FRD = np.array([0.0, 1.0, 0.0, 0.0])
+
+UNIT_QUATERNION_TOLERANCE = 1e-3  # PROTOCOL.md: the vehicle rejects quaternions further than this from unit
+
+_ENU_NED_PERMUTATION = np.array([1, 0, 2])
+_ENU_NED_SIGNS = np.array([1.0, 1.0, -1.0])
+_FLU_FRD_SIGNS = np.array([1.0, -1.0, -1.0])
+
+
+def enu_to_ned(v: np.ndarray) -> np.ndarray:
+    """World vector(s) ENU -> NED: (x, y, z) -> (y, x, -z)."""
+    v = np.asarray(v, dtype=float)
+    return v[..., _ENU_NED_PERMUTATION] * _ENU_NED_SIGNS
+
+
+def ned_to_enu(v: np.ndarray) -> np.ndarray:
+    """World vector(s) NED -> ENU; the map is its own inverse."""
+    return enu_to_ned(v)
+
+
+def flu_to_frd(v: np.ndarray) -> np.ndarray:
+    """Body vector(s) (or body rates) FLU -> FRD: (x, y, z) -> (x, -y, -z)."""
+    return np.asarray(v, dtype=float) * _FLU_FRD_SIGNS
+
+
+def frd_to_flu(v: np.ndarray) -> np.ndarray:
+    """Body vector(s) FRD -> FLU; the map is its own inverse."""
+    return flu_to_frd(v)
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of (w, x, y, z) quaternions (broadcasts over leading axes)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    return np.asarray(q, dtype=float) * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_canonical(q: np.ndarray) -> np.ndarray:
+    """Unit quaternion with w >= 0 (q and -q are the same rotation; one sign keeps logs and tests comparable)."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def is_unit_quaternion(q: np.ndarray, tol: float = UNIT_QUATERNION_TOLERANCE) -> bool:
+    q = np.asarray(q, dtype=float)
+    return bool(q.shape == (4,) and np.all(np.isfinite(q)) and abs(float(np.linalg.norm(q)) - 1.0) <= tol)
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix (..., 3, 3) of unit quaternion(s) (w, x, y, z)."""
+    q = np.asarray(q, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def quat_from_matrix(m: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w >= 0) of a single 3x3 rotation matrix (Shepperd's method, numerically safe)."""
+    m = np.asarray(m, dtype=float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    return quat_canonical(np.array(q))
+
+
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vector(s) v by unit quaternion q (v' = R(q) v)."""
+    return np.einsum("...ij,...j->...i", quat_to_matrix(q), np.asarray(v, dtype=float))
+
+
+def quat_enu_flu_to_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
+    """Attitude ENU/FLU -> NED/FRD (the MAVLink quaternion), canonical sign w >= 0."""
+    return quat_canonical(quat_multiply(quat_multiply(Q_NED_ENU, q_enu_flu), Q_FLU_FRD))
+
+
+def quat_ned_frd_to_enu_flu(q_ned_frd: np.ndarray) -> np.ndarray:
+    """Attitude NED/FRD -> ENU/FLU; both fixed rotations are their own inverses (180 deg turns)."""
+    return quat_canonical(quat_multiply(quat_multiply(quat_conjugate(Q_NED_ENU), q_ned_frd), quat_conjugate(Q_FLU_FRD)))
+
+
+def quat_from_euler_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Aerospace Z-Y-X Euler angles (as MAVLink ATTITUDE reports them in NED/FRD) -> quaternion."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return quat_canonical(
+        np.array(
+            [
+                cr * cp * cy + sr * sp * sy,
+                sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy,
+            ]
+        )
+    )
+
+
+def euler_zyx_from_quat(q: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of the aerospace Z-Y-X convention; used to read NED/FRD attitudes in tests and logs."""
+    w, x, y, z = (float(c) for c in np.asarray(q, dtype=float))
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def _rx(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _ry(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def thrust_direction(roll: float, pitch: float) -> np.ndarray:
+    """The paper's thrust direction in world ENU for the planner's tilt angles (independent of yaw)."""
+    cp = math.cos(pitch)
+    return np.array([math.sin(pitch), -math.sin(roll) * cp, math.cos(roll) * cp])
+
+
+def attitude_from_tilt(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """q_enu_flu of R = Rx(roll) Ry(pitch) Rz(yaw); its body z axis is ``thrust_direction(roll, pitch)``."""
+    for name, value in (("roll", roll), ("pitch", pitch), ("yaw", yaw)):
+        if not math.isfinite(value):
+            raise ValueError(f"attitude_from_tilt: {name} is not finite ({value})")
+    return quat_from_matrix(_rx(roll) @ _ry(pitch) @ _rz(yaw))
+
+
+def tilt_from_attitude(q_enu_flu: np.ndarray) -> tuple[float, float]:
+    """(roll, pitch) of the planner's model, read from the body z axis in the world (inverse of thrust_direction)."""
+    d = quat_to_matrix(q_enu_flu)[:, 2]
+    pitch = math.atan2(d[0], math.hypot(d[1], d[2]))
+    roll = math.atan2(-d[1], d[2])
+    return roll, pitch
+
+
+def yaw_from_attitude(q_enu_flu: np.ndarray) -> float:
+    """Yaw of the R = Rx(roll) Ry(pitch) Rz(yaw) decomposition (ENU, 0 = facing east, counter-clockwise).
+
+    The first row of Rx Ry Rz is [cos p cos y, -cos p sin y, sin p], so yaw = atan2(-R01, R00). For small
+    tilt this equals the heading of the body x axis.
+    """
+    r = quat_to_matrix(q_enu_flu)
+    return math.atan2(-r[0, 1], r[0, 0])
+
+
+def thrust_accel_world(q_enu_flu: np.ndarray, thrust_accel: float) -> np.ndarray:
+    """World ENU acceleration (m/s^2) that collective thrust ``thrust_accel`` produces at attitude q (no gravity)."""
+    return quat_to_matrix(q_enu_flu)[:, 2] * float(thrust_accel)
+
+
+@dataclass(frozen=True)
+class ThrustMap:
+    """Normalised collective thrust n (0..1, 1 = maximum) <-> thrust acceleration a_T (m/s^2).
+
+    a_T = n * max_thrust_per_mass, linear as PX4 maps it; hover_thrust * max_thrust_per_mass = g is checked by
+    the config loader. Values outside the range are clipped (the planner bounds thrust anyway; clipping is the
+    last line of defence); NaN/inf is an error, never a command.
+    """
+
+    max_thrust_per_mass: float
+    hover_thrust: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_thrust_per_mass) and self.max_thrust_per_mass > 0):
+            raise ValueError(f"ThrustMap: max_thrust_per_mass must be finite and > 0 (got {self.max_thrust_per_mass})")
+        if not (math.isfinite(self.hover_thrust) and 0.0 < self.hover_thrust < 1.0):
+            raise ValueError(f"ThrustMap: hover_thrust must be in (0, 1) (got {self.hover_thrust})")
+
+    @classmethod
+    def from_vehicle(cls, vehicle: object) -> "ThrustMap":
+        """From a ``VehicleConfig`` (``vehicles.<name>`` in the TOML)."""
+        return cls(float(vehicle.max_thrust_per_mass), float(vehicle.hover_thrust))  # type: ignore[attr-defined]
+
+    @property
+    def hover_accel(self) -> float:
+        """a_T at the hover thrust (equals g for a consistent config)."""
+        return self.hover_thrust * self.max_thrust_per_mass
+
+    def to_normalised(self, thrust_accel: float) -> float:
+        a = float(thrust_accel)
+        if not math.isfinite(a):
+            raise ValueError(f"ThrustMap.to_normalised: thrust acceleration is not finite ({a})")
+        return min(1.0, max(0.0, a / self.max_thrust_per_mass))
+
+    def to_accel(self, thrust_norm: float) -> float:
+        n = float(thrust_norm)
+        if not math.isfinite(n):
+            raise ValueError(f"ThrustMap.to_accel: normalised thrust is not finite ({n})")
+        return min(1.0, max(0.0, n)) * self.max_thrust_per_mass
