@@ -1,0 +1,85 @@
+"""Composition root of the chaser's companion process (`dock-offboard`)."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+
+from offboard.companion import ChaserCompanion
+from offboard.config import OffboardConfig
+from offboard.planner import Planner
+from offboard.process import emit
+from offboard.run_log import RunLog
+from offboard.sim_time_logging import VehicleClock
+from offboard.target_feed import TargetFeed
+from offboard.target_state import TargetStateValidator
+from offboard.vehicle_link import VehicleLink
+from offboard.zenoh_link import ZenohLink
+
+log = logging.getLogger(__name__)
+
+
+def run_chaser(
+    cfg: OffboardConfig,
+    connection: str,
+    stop: threading.Event,
+    run_dir: Path | None = None,
+    target_name: str = "target",
+    exit_after_capture_s: float | None = None,
+    max_wall_s: float | None = None,
+    progress_period_s: float = 0.2,
+    vehicle_clock: VehicleClock | None = None,
+) -> dict[str, object]:
+    """Fly until stopped (or captured + `exit_after_capture_s`); returns the loop's summary."""
+    run_log = RunLog(None if run_dir is None else run_dir / "offboard.jsonl")
+    planner = Planner(cfg)  # builds the SOCP pattern and the solver before any socket opens
+    link = VehicleLink(
+        connection,
+        source_system=cfg.link.source_system,
+        source_component=cfg.link.source_component,
+        target_system=cfg.link.target_system,
+        signing_key=cfg.link.signing_key,
+    )
+    zenoh = ZenohLink(cfg.zenoh)
+    summary: dict[str, object] = {}
+    try:
+        zenoh.open()
+        source = zenoh.latest_subscriber(f"{cfg.zenoh.key_prefix}/{target_name}/state")
+        feed = TargetFeed(source, TargetStateValidator(cfg.world.frame, cfg.zenoh.max_sample_age_s), cfg.zenoh.max_sample_age_s)
+        companion = ChaserCompanion(cfg, link, feed, planner, run_log, vehicle_clock=vehicle_clock)
+        start = time.monotonic()
+        last_progress = -1.0
+        captured_wall: float | None = None
+        while not stop.is_set():
+            companion.step()
+            now = time.monotonic()
+            if now - last_progress >= progress_period_s:
+                emit("PROGRESS", companion.progress())
+                last_progress = now
+                run_log.flush()
+            if companion.mission.phase.value == "captured" and captured_wall is None:
+                captured_wall = now
+            if exit_after_capture_s is not None and captured_wall is not None and now - captured_wall >= exit_after_capture_s:
+                break
+            if max_wall_s is not None and now - start >= max_wall_s:
+                log.warning("wall-time limit reached")
+                break
+            # Sleep briefly: telemetry arrives at 50 Hz x speed factor, the socket buffers it meanwhile.
+            time.sleep(0.0005)
+        summary = {
+            "phase": companion.mission.phase.value,
+            "aborts": companion.mission.abort_count,
+            "vehicle_time_s": companion.vehicle_time_s,
+            **companion.stats.summary(),
+            "link": dict(link.counters),
+            "target_rejected": dict(feed.validator.counters),
+        }
+        log.info("summary %s", summary)
+        run_log.write("summary", **summary)
+        return summary
+    finally:
+        link.close()
+        zenoh.close()
+        run_log.close()

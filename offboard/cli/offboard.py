@@ -1,0 +1,46 @@
+"""`dock-offboard`: the chaser's companion process (estimator + SCP-NMPC + mission) against a PX4-like vehicle."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+
+from offboard.process import add_common_arguments, emit, install_stop_handlers, load_config_from_args
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="dock-offboard", description=__doc__)
+    add_common_arguments(parser)
+    parser.add_argument("--connection", default=None, help="pymavlink connection string (default: config link.connection)")
+    parser.add_argument("--target-name", default="target", help="Zenoh name of the target vehicle")
+    parser.add_argument("--exit-after-capture", type=float, default=None, metavar="S",
+                        help="exit S seconds (wall) after the capture is reported")
+    parser.add_argument("--max-wall", type=float, default=None, metavar="S", help="give up after S seconds (wall)")
+    args = parser.parse_args(argv)
+    stop = install_stop_handlers()
+    cfg = load_config_from_args(args)
+
+    from offboard.chaser_app import run_chaser
+    from offboard.sim_time_logging import VehicleClock, configure_logging
+
+    clock = VehicleClock()
+    configure_logging(clock, getattr(logging, args.log_level.upper(), logging.INFO))
+    summary = run_chaser(
+        cfg,
+        args.connection or cfg.link.connection,
+        stop,
+        run_dir=args.run_dir,
+        target_name=args.target_name,
+        exit_after_capture_s=args.exit_after_capture,
+        max_wall_s=args.max_wall,
+        vehicle_clock=clock,
+    )
+    emit("RESULT", summary)
+    if args.run_dir is not None:
+        (args.run_dir / "offboard_summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    return 0 if summary.get("phase") == "captured" else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,34 @@
+"""`dock-target`: the target drone's companion; shares its autopilot's state over Zenoh."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from offboard.process import add_common_arguments, emit, install_stop_handlers, load_config_from_args
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="dock-target", description=__doc__)
+    add_common_arguments(parser)
+    parser.add_argument("--connection", default="udpin:127.0.0.1:14541",
+                        help="pymavlink connection string to the target's autopilot (default: udpin:127.0.0.1:14541)")
+    parser.add_argument("--name", default="target", help="vehicle name in the Zenoh key expressions")
+    parser.add_argument("--sysid", type=int, default=None, help="the target autopilot's MAVLink system id")
+    args = parser.parse_args(argv)
+    stop = install_stop_handlers()
+    cfg = load_config_from_args(args)
+
+    from offboard.sim_time_logging import VehicleClock, configure_logging
+    from offboard.target_companion import run_target
+
+    clock = VehicleClock()
+    configure_logging(clock, getattr(logging, args.log_level.upper(), logging.INFO))
+    emit("READY", {"name": args.name, "connection": args.connection, "zenoh_listen": cfg.zenoh.listen})
+    summary = run_target(cfg, args.connection, stop, name=args.name, target_system=args.sysid, vehicle_clock=clock)
+    emit("RESULT", summary)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

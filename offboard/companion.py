@@ -1,0 +1,315 @@
+"""The chaser's companion loop: estimate, plan, command (DESIGN.md "Offboard internals").
+
+Event-driven on the vehicle's LOCAL_POSITION_NED: each sample updates the chaser filter and is answered at once
+with a SET_ATTITUDE_TARGET from the current plan (so telemetry -> setpoint latency is the filter update, not
+the solve); a replan follows when the replan period of vehicle time has passed, and its plan serves the next
+samples. The clock is the vehicle clock from telemetry, so the loop runs unchanged at any SITL speed factor.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from offboard.config import OffboardConfig
+from offboard.estimation.chaser_filter import ChaserFilter
+from offboard.estimation.target_filter import TargetFilter
+from offboard.frames import ThrustMap, attitude_from_tilt, tilt_from_attitude
+from offboard.mission import Mission, MissionInputs, MissionPhase, MissionSettings
+from offboard.planner import ChaserEstimate, Phase, Plan, Planner, PlannerInputError, TargetPrediction
+from offboard.run_log import RunLog
+from offboard.sim_time_logging import VehicleClock
+from offboard.target_feed import TargetFeed
+from offboard.vehicle_link import Attitude, LocalPosition, StatusText, VehicleLink
+
+log = logging.getLogger(__name__)
+
+_PLANNER_PHASE = {
+    MissionPhase.STANDOFF: Phase.STANDOFF,
+    MissionPhase.APPROACH: Phase.APPROACH,
+    MissionPhase.ABORT: Phase.HOLD,
+}
+
+
+@dataclass
+class LoopStats:
+    """Per-cycle timing, kept as bounded windows for the periodic report and the closing summary."""
+
+    latency_s: deque = field(default_factory=lambda: deque(maxlen=20000))
+    replan_s: deque = field(default_factory=lambda: deque(maxlen=5000))
+    target_age_s: deque = field(default_factory=lambda: deque(maxlen=20000))
+    setpoints_sent: int = 0
+    setpoints_refused: int = 0
+    plans: int = 0
+    fallbacks: int = 0
+    planner_errors: int = 0
+
+    def summary(self) -> dict[str, float]:
+        def pct(values: deque, q: float) -> float:
+            return float(np.percentile(np.asarray(values), q)) if values else math.nan
+
+        return {
+            "latency_p50_ms": 1e3 * pct(self.latency_s, 50),
+            "latency_p99_ms": 1e3 * pct(self.latency_s, 99),
+            "replan_p50_ms": 1e3 * pct(self.replan_s, 50),
+            "replan_p95_ms": 1e3 * pct(self.replan_s, 95),
+            "target_age_p50_ms": 1e3 * pct(self.target_age_s, 50),
+            "target_age_p99_ms": 1e3 * pct(self.target_age_s, 99),
+            "setpoints_sent": self.setpoints_sent,
+            "setpoints_refused": self.setpoints_refused,
+            "plans": self.plans,
+            "fallbacks": self.fallbacks,
+            "planner_errors": self.planner_errors,
+        }
+
+
+class ChaserCompanion:
+    """Owns the chaser's estimators, planner and mission; talks only through the link and the target feed."""
+
+    def __init__(
+        self,
+        cfg: OffboardConfig,
+        link: VehicleLink,
+        target_feed: TargetFeed,
+        planner: Planner,
+        run_log: RunLog,
+        wall_clock=time.monotonic,
+        vehicle_clock: VehicleClock | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.link = link
+        self.target_feed = target_feed
+        self.planner = planner
+        self.run_log = run_log
+        self._wall = wall_clock
+        self.vehicle_clock = vehicle_clock or VehicleClock()
+        chaser = cfg.vehicles.chaser
+        self.thrust_map = ThrustMap(chaser.max_thrust_per_mass, chaser.hover_thrust)
+        self.chaser_filter = ChaserFilter(cfg.estimator)
+        self.target_filter = TargetFilter(cfg.estimator)
+        m = cfg.mission
+        self.mission = Mission(MissionSettings(m.standoff_dwell_s, m.resume_dwell_s))
+        self.yaw = math.radians(cfg.scenario.yaw_deg)
+        self.stats = LoopStats()
+        self.plan: Plan | None = None
+        self._last_plan_t = -math.inf
+        self._last_position_t: float | None = None
+        self._attitude: Attitude | None = None
+        self._a_T = cfg.world.gravity  # modelled collective thrust acceleration (first-order lag of commands)
+        self._last_cmd = (0.0, 0.0, cfg.world.gravity)
+        self._last_heartbeat_wall = -math.inf
+        self._last_offboard_request_t = -math.inf
+        self._rates_requested = False
+        self._captured = False
+        self._hold_requested = False
+        self._interface_offset = np.asarray(cfg.docking.target_interface) - np.asarray(cfg.docking.chaser_interface)
+        self.vehicle_time_s: float | None = None
+
+    # ---- one cycle -------------------------------------------------------------------------------------------
+    def step(self) -> None:
+        """Non-blocking: handle everything that has arrived, answer each position sample with a setpoint."""
+        wall = self._wall()
+        if wall - self._last_heartbeat_wall >= 1.0:
+            self.link.send_heartbeat()
+            self._last_heartbeat_wall = wall
+        for item in self.link.poll():
+            if isinstance(item, LocalPosition):
+                self._on_position(item, self._wall())
+            elif isinstance(item, Attitude):
+                self._attitude = item
+            elif isinstance(item, StatusText):
+                if self.cfg.mission.capture_text.lower() in item.text.lower():
+                    log.info("vehicle reports capture: %s", item.text)
+                    self._captured = True
+        if self.link.connected and not self._rates_requested:
+            self._request_rates()
+
+    def _request_rates(self) -> None:
+        self.link.request_rates({32: 50.0, 31: 50.0, 30: 50.0, 245: 5.0})
+        self._rates_requested = True
+
+    def _on_position(self, sample: LocalPosition, rx_wall: float) -> None:
+        t = sample.time_boot_s
+        self.vehicle_time_s = t
+        self.vehicle_clock.time_s = t
+        dt = 0.0 if self._last_position_t is None else t - self._last_position_t
+        if dt < 0:  # vehicle rebooted: start the estimate again
+            log.warning("vehicle clock went backwards (%.3f -> %.3f): resetting the chaser estimate", self._last_position_t, t)
+            self.chaser_filter.reset()
+            dt = 0.0
+        self._last_position_t = t
+        self._advance_thrust_model(dt)
+        self.chaser_filter.predict(dt, self._world_accel())
+        self.chaser_filter.update(sample.position_enu)
+
+        target_state = self.target_feed.poll(t)
+        if target_state is not None:
+            self.target_filter.update(target_state.position, target_state.velocity, target_state.vehicle_time_s)
+            self.stats.target_age_s.append(max(0.0, t - target_state.vehicle_time_s))
+
+        phase = self.mission.update(self._mission_inputs(t))
+        if phase is MissionPhase.CAPTURED:
+            self._on_captured()
+            return
+        if not phase.flying_plan:
+            return
+        self._ensure_offboard(t)
+        if self.plan is not None:
+            self._send_setpoint(t, rx_wall)
+        if self.plan is None or t - self._last_plan_t >= self.cfg.mission.replan_period_s - 1e-6:
+            self._replan(t, phase)
+            if self.stats.setpoints_sent == 0 and self.plan is not None:
+                self._send_setpoint(t, rx_wall)
+
+    # ---- estimation helpers --------------------------------------------------------------------------------
+    def _advance_thrust_model(self, dt: float) -> None:
+        tau = self.cfg.planner.tau_t
+        self._a_T += (self._last_cmd[2] - self._a_T) * (1.0 - math.exp(-dt / tau)) if dt > 0 else 0.0
+
+    def _tilt(self) -> tuple[float, float]:
+        if self._attitude is None:
+            return 0.0, 0.0
+        return tilt_from_attitude(self._attitude.quaternion_enu_flu)
+
+    def _world_accel(self) -> np.ndarray:
+        roll, pitch = self._tilt()
+        d = np.array([math.sin(pitch), -math.sin(roll) * math.cos(pitch), math.cos(roll) * math.cos(pitch)])
+        return self._a_T * d - np.array([0.0, 0.0, self.cfg.world.gravity])
+
+    def _mission_inputs(self, t: float) -> MissionInputs:
+        fresh = self.target_feed.fresh(t) and self.target_filter.initialised
+        standoff = False
+        if fresh and self.chaser_filter.initialised:
+            p_ref, v_ref = self.target_filter.state()
+            rel = self.chaser_filter.position - (p_ref + self._interface_offset)
+            standoff = (
+                float(np.hypot(rel[0], rel[1])) <= self.cfg.mission.approach_lateral_m
+                and rel[2] > 0.0
+                and float(np.linalg.norm(self.chaser_filter.velocity - v_ref)) <= self.cfg.mission.approach_speed_mps
+            )
+        return MissionInputs(
+            vehicle_time_s=t,
+            link_connected=self.link.connected,
+            chaser_estimate_ready=self.chaser_filter.initialised,
+            target_fresh=fresh,
+            estimator_healthy=not self.chaser_filter.diverging and not self.target_filter.diverging,
+            standoff_reached=standoff,
+            captured=self._captured,
+        )
+
+    # ---- planning and commanding ---------------------------------------------------------------------------
+    def _target_prediction(self, t: float, phase: MissionPhase) -> TargetPrediction:
+        n, dt = self.cfg.planner.horizon, self.cfg.planner.dt
+        if phase is MissionPhase.ABORT:
+            # Target state is not trusted: hold the standoff point over its last estimate, no motion assumed.
+            p, _ = self.target_filter.state()
+            positions = np.repeat(p[None, :], n + 1, axis=0)
+            return TargetPrediction(t, dt, positions, np.zeros_like(positions))
+        positions, velocities = self.target_filter.predict_trajectory(t, dt, n)
+        return TargetPrediction(t, dt, positions, velocities)
+
+    def _replan(self, t: float, phase: MissionPhase) -> None:
+        roll, pitch = self._tilt()
+        estimate = ChaserEstimate(
+            p=self.chaser_filter.position,
+            v=self.chaser_filter.velocity,
+            roll=roll,
+            pitch=pitch,
+            a_T=self._a_T,
+            w=self.chaser_filter.disturbance,
+        )
+        start = time.perf_counter()
+        try:
+            plan = self.planner.plan(estimate, self._target_prediction(t, phase), _PLANNER_PHASE[phase])
+        except PlannerInputError as exc:
+            # Non-finite estimate: no command from it. The vehicle keeps the last plan or, after
+            # COM_OF_LOSS_T without setpoints, its own failsafe.
+            self.stats.planner_errors += 1
+            log.error("planner refused its input: %s", exc)
+            return
+        elapsed = time.perf_counter() - start
+        self.stats.replan_s.append(elapsed)
+        self.stats.plans += 1
+        if plan.fallback.name != "NONE":
+            self.stats.fallbacks += 1
+            log.warning("planner fallback %s (status %s)", plan.fallback.name, plan.status)
+        self.plan = plan
+        self._last_plan_t = t
+        self.run_log.write(
+            "plan",
+            t=t,
+            phase=phase.value,
+            status=plan.status,
+            fallback=plan.fallback.name,
+            iterations=plan.iterations,
+            nu=plan.virtual_control_norm,
+            cone_slack=plan.cone_slack,
+            solve_s=list(plan.solve_times_s),
+            replan_s=elapsed,
+            p=estimate.p,
+            v=estimate.v,
+            w=estimate.w,
+            roll=roll,
+            pitch=pitch,
+            a_T=self._a_T,
+            target_p=self.target_filter.state()[0],
+            target_v=self.target_filter.state()[1],
+            u0=plan.inputs[0],
+            states_p=plan.states[:, :3],
+        )
+
+    def _send_setpoint(self, t: float, rx_wall: float) -> None:
+        assert self.plan is not None
+        roll_cmd, pitch_cmd, a_cmd = self.plan.command_at(t)
+        q = attitude_from_tilt(roll_cmd, pitch_cmd, self.yaw)
+        thrust = self.thrust_map.to_normalised(a_cmd)
+        try:
+            self.link.send_attitude_target(q, thrust, int(round(t * 1000)))
+        except ValueError as exc:
+            self.stats.setpoints_refused += 1
+            log.error("setpoint refused before sending: %s", exc)
+            return
+        self._last_cmd = (roll_cmd, pitch_cmd, a_cmd)
+        self.stats.setpoints_sent += 1
+        self.stats.latency_s.append(self._wall() - rx_wall)
+
+    def _ensure_offboard(self, t: float) -> None:
+        status = self.link.status
+        if status is None or status.mode_name == "OFFBOARD":
+            return
+        # Setpoints are streamed before and while asking (PX4 accepts OFFBOARD only with recent setpoints).
+        if self.stats.setpoints_sent > 0 and t - self._last_offboard_request_t >= self.cfg.mission.offboard_request_period_s:
+            if not status.armed:
+                self.link.arm()
+            self.link.set_offboard()
+            self._last_offboard_request_t = t
+            log.info("requesting OFFBOARD (vehicle in %s)", status.mode_name)
+
+    def _on_captured(self) -> None:
+        if not self._hold_requested:
+            # Latched: hand the pair to the vehicle's own position hold.
+            self.link.set_hold()
+            self._hold_requested = True
+            self.run_log.write("event", t=self.vehicle_time_s, text="captured")
+
+    # ---- reporting -----------------------------------------------------------------------------------------
+    def progress(self) -> dict[str, object]:
+        rel = math.nan
+        speed = math.nan
+        if self.chaser_filter.initialised:
+            speed = float(np.linalg.norm(self.chaser_filter.velocity))
+            if self.target_filter.initialised:
+                p_ref, _ = self.target_filter.state()
+                rel = float(np.linalg.norm(self.chaser_filter.position - (p_ref + self._interface_offset)))
+        return {
+            "phase": self.mission.phase.value,
+            "t": self.vehicle_time_s,
+            "distance": rel,
+            "speed": speed,
+            "mode": None if self.link.status is None else self.link.status.mode_name,
+        }

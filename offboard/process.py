@@ -1,0 +1,68 @@
+"""What every companion process shares: shutdown on SIGINT/SIGTERM, a run folder, config overrides from the
+command line, and the machine-readable lines on stdout that orchestrators (dock-demo, tests) read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+from offboard.config import ConfigError, OffboardConfig, load_offboard_config
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
+
+
+def install_stop_handlers() -> threading.Event:
+    stop = threading.Event()
+
+    def _handler(signum, _frame):  # noqa: ANN001
+        stop.set()
+
+    signal.signal(signal.SIGINT, _handler)
+    signal.signal(signal.SIGTERM, _handler)
+    return stop
+
+
+def emit(tag: str, payload: dict[str, Any]) -> None:
+    """One line `TAG {json}` on stdout (logs go to stderr)."""
+    sys.stdout.write(f"{tag} {json.dumps(payload, default=_json_default)}\n")
+    sys.stdout.flush()
+
+
+def _json_default(value: Any) -> Any:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="TOML config (default: configs/paper.toml)")
+    parser.add_argument("--run-dir", type=Path, default=None, help="folder for this process's logs")
+    parser.add_argument("--zenoh-listen", action="append", default=None, help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447")
+    parser.add_argument("--zenoh-connect", action="append", default=None, help="Zenoh endpoint to connect to")
+    parser.add_argument("--zenoh-mode", choices=("peer", "client"), default=None)
+    parser.add_argument("--log-level", default="INFO")
+
+
+def load_config_from_args(args: argparse.Namespace, overrides: dict[str, Any] | None = None) -> OffboardConfig:
+    overrides = dict(overrides or {})
+    zenoh: dict[str, Any] = {}
+    if args.zenoh_listen is not None:
+        zenoh["listen"] = args.zenoh_listen
+    if args.zenoh_connect is not None:
+        zenoh["connect"] = args.zenoh_connect
+    if args.zenoh_mode is not None:
+        zenoh["mode"] = args.zenoh_mode
+    if zenoh:
+        overrides["zenoh"] = zenoh
+    try:
+        return load_offboard_config(args.config, overrides)
+    except ConfigError as exc:
+        sys.stderr.write(f"config error:\n{exc}\n")
+        raise SystemExit(2) from None

@@ -1,0 +1,102 @@
+"""The target's companion process (`dock-target`): reads its own flight controller's telemetry over MAVLink and
+shares the target's state on Zenoh (`<prefix>/<name>/state`) with a liveliness token (`<prefix>/<name>/alive`).
+
+It publishes what its autopilot reports (LOCAL_POSITION_NED + attitude), rate-limited in vehicle time to
+`zenoh.publish_rate_hz`; the chaser does the filtering.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from offboard.config import OffboardConfig
+from offboard.target_state import SCHEMA_VERSION, TargetState, encode
+from offboard.vehicle_link import Attitude, LocalPosition, VehicleLink
+from offboard.zenoh_link import ZenohLink
+
+log = logging.getLogger(__name__)
+
+
+class TargetPublisher:
+    """Turns the vehicle's telemetry into TargetState samples; `publish` is any bytes sink."""
+
+    def __init__(self, cfg: OffboardConfig, name: str, publish: Callable[[bytes], None]) -> None:
+        self.cfg = cfg
+        self.name = name
+        self._publish = publish
+        self._period = 1.0 / cfg.zenoh.publish_rate_hz
+        self._last_t = -np.inf
+        self._quaternion = np.array([1.0, 0.0, 0.0, 0.0])
+        self.seq = 0
+        self.vehicle_time_s: float | None = None
+
+    def handle(self, item: object) -> None:
+        if isinstance(item, Attitude):
+            self._quaternion = np.asarray(item.quaternion_enu_flu, dtype=float)
+        elif isinstance(item, LocalPosition):
+            t = item.time_boot_s
+            self.vehicle_time_s = t
+            if t < self._last_t:  # autopilot rebooted: its clock restarted
+                self._last_t = -np.inf
+            if t - self._last_t < self._period - 1e-6:
+                return
+            self._last_t = t
+            self.seq += 1
+            state = TargetState(
+                schema=SCHEMA_VERSION,
+                vehicle=self.name,
+                frame=self.cfg.world.frame,
+                seq=self.seq,
+                vehicle_time_s=t,
+                position=np.asarray(item.position_enu, dtype=float),
+                velocity=np.asarray(item.velocity_enu, dtype=float),
+                quaternion=self._quaternion,
+            )
+            self._publish(encode(state))
+
+
+def run_target(
+    cfg: OffboardConfig,
+    connection: str,
+    stop: threading.Event,
+    name: str = "target",
+    target_system: int | None = None,
+    vehicle_clock=None,
+) -> dict[str, object]:
+    link = VehicleLink(
+        connection,
+        source_system=cfg.link.source_system,
+        source_component=cfg.link.source_component,
+        target_system=target_system or cfg.vehicles.target.sysid,
+        signing_key=cfg.link.signing_key,
+    )
+    zenoh = ZenohLink(cfg.zenoh)
+    try:
+        zenoh.open()
+        prefix = f"{cfg.zenoh.key_prefix}/{name}"
+        zenoh.declare_liveliness(f"{prefix}/alive")
+        publisher = TargetPublisher(cfg, name, zenoh.publisher(f"{prefix}/state"))
+        last_heartbeat = -np.inf
+        rates_requested = False
+        while not stop.is_set():
+            now = time.monotonic()
+            if now - last_heartbeat >= 1.0:
+                link.send_heartbeat()
+                last_heartbeat = now
+            for item in link.poll():
+                publisher.handle(item)
+            if vehicle_clock is not None:
+                vehicle_clock.time_s = publisher.vehicle_time_s
+            if link.connected and not rates_requested:
+                link.request_rates({32: 50.0, 31: 50.0})
+                rates_requested = True
+            time.sleep(0.001)
+        return {"published": publisher.seq, "link": dict(link.counters)}
+    finally:
+        link.close()
+        zenoh.close()

@@ -1,0 +1,45 @@
+"""The chaser's view of the target: latest Zenoh sample -> decoded -> validated -> fresh or not.
+
+The source is anything with ``take() -> (payload, receive_wall_time) | None`` (the Zenoh latest-sample
+subscriber, or an in-process pipe in the lockstep runner), so validation is one code path for both.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Protocol
+
+from offboard.target_state import TargetState, TargetStateError, TargetStateValidator, decode
+
+log = logging.getLogger(__name__)
+
+
+class SampleSource(Protocol):
+    def take(self) -> tuple[bytes, float] | None: ...
+
+
+class TargetFeed:
+    def __init__(self, source: SampleSource, validator: TargetStateValidator, max_age_s: float) -> None:
+        self._source = source
+        self.validator = validator
+        self.max_age_s = max_age_s
+        self.latest: TargetState | None = None
+
+    def poll(self, now_vehicle_s: float) -> TargetState | None:
+        """The newest sample that passed validation since the last call, or None."""
+        got = self._source.take()
+        if got is None:
+            return None
+        payload, _ = got
+        try:
+            state = decode(payload)
+        except TargetStateError as exc:
+            self.validator.count_malformed(str(exc))
+            return None
+        if not self.validator.accept(state, now_vehicle_s):
+            return None
+        self.latest = state
+        return state
+
+    def fresh(self, now_vehicle_s: float) -> bool:
+        return self.latest is not None and now_vehicle_s - self.latest.vehicle_time_s <= self.max_age_s

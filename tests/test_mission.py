@@ -1,0 +1,67 @@
+from offboard.mission import Mission, MissionInputs, MissionPhase, MissionSettings
+
+
+def inputs(t, **kw):
+    base = dict(
+        vehicle_time_s=t,
+        link_connected=True,
+        chaser_estimate_ready=True,
+        target_fresh=True,
+        estimator_healthy=True,
+        standoff_reached=False,
+        captured=False,
+    )
+    base.update(kw)
+    return MissionInputs(**base)
+
+
+def test_nominal_sequence_connect_wait_standoff_approach_captured():
+    m = Mission(MissionSettings(standoff_dwell_s=0.2, resume_dwell_s=0.5))
+    assert m.update(inputs(0.0, link_connected=False)) is MissionPhase.CONNECT
+    assert m.update(inputs(0.1, target_fresh=False)) is MissionPhase.WAIT_TARGET
+    assert m.update(inputs(0.2, target_fresh=False)) is MissionPhase.WAIT_TARGET
+    assert m.update(inputs(0.3)) is MissionPhase.STANDOFF
+    assert m.update(inputs(0.4, standoff_reached=True)) is MissionPhase.STANDOFF  # dwell not yet over
+    assert m.update(inputs(0.65, standoff_reached=True)) is MissionPhase.APPROACH
+    assert m.update(inputs(1.0, captured=True)) is MissionPhase.CAPTURED
+    # captured is final, whatever follows
+    assert m.update(inputs(1.1, target_fresh=False, link_connected=False)) is MissionPhase.CAPTURED
+
+
+def test_standoff_dwell_restarts_when_condition_breaks():
+    m = Mission(MissionSettings(standoff_dwell_s=0.3))
+    m.update(inputs(0.0))
+    m.update(inputs(0.1))
+    assert m.phase is MissionPhase.STANDOFF
+    m.update(inputs(0.2, standoff_reached=True))
+    m.update(inputs(0.4, standoff_reached=False))
+    assert m.update(inputs(0.6, standoff_reached=True)) is MissionPhase.STANDOFF
+    assert m.update(inputs(0.95, standoff_reached=True)) is MissionPhase.APPROACH
+
+
+def test_stale_target_aborts_and_resumes_after_dwell():
+    m = Mission(MissionSettings(standoff_dwell_s=0.0, resume_dwell_s=0.5))
+    m.update(inputs(0.0))
+    m.update(inputs(0.1))
+    m.update(inputs(0.2, standoff_reached=True))
+    assert m.phase is MissionPhase.APPROACH
+    assert m.update(inputs(0.3, target_fresh=False)) is MissionPhase.ABORT
+    assert m.abort_count == 1
+    assert m.update(inputs(0.4)) is MissionPhase.ABORT
+    assert m.update(inputs(0.7)) is MissionPhase.ABORT
+    assert m.update(inputs(0.95)) is MissionPhase.STANDOFF
+
+
+def test_estimator_divergence_aborts():
+    m = Mission()
+    m.update(inputs(0.0))
+    m.update(inputs(0.1))
+    assert m.update(inputs(0.2, estimator_healthy=False)) is MissionPhase.ABORT
+
+
+def test_link_loss_returns_to_connect():
+    m = Mission()
+    m.update(inputs(0.0))
+    m.update(inputs(0.1))
+    assert m.update(inputs(0.2, link_connected=False)) is MissionPhase.CONNECT
+    assert m.history[-1][2] == "vehicle link lost"
