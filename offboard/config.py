@@ -135,6 +135,16 @@ class ZenohConfig(_Strict):
     max_sample_age_s: float = Field(gt=0)
 
 
+class MissionConfig(_Strict):
+    approach_lateral_m: float = Field(gt=0)  # standoff reached: lateral offset from the docking axis below this
+    approach_speed_mps: float = Field(gt=0)  # ... and relative speed below this
+    standoff_dwell_s: float = Field(ge=0)
+    resume_dwell_s: float = Field(ge=0)
+    replan_period_s: float = Field(gt=0)
+    offboard_request_period_s: float = Field(gt=0)
+    capture_text: str = Field(min_length=1)  # STATUSTEXT fragment the vehicle sends when the latch closes
+
+
 class OffboardConfig(_Strict):
     """Everything a companion process reads. ``sitl`` and ``wind`` are the simulator's and stay opaque."""
 
@@ -148,6 +158,7 @@ class OffboardConfig(_Strict):
     estimator: EstimatorConfig
     link: LinkConfig
     zenoh: ZenohConfig
+    mission: MissionConfig
     sitl: dict[str, Any] = Field(default_factory=dict)
     wind: dict[str, Any] = Field(default_factory=dict)
     extends: str | None = None
