@@ -1,0 +1,189 @@
+"""`dock-demo`: the whole stack as separate processes on loopback, one docking run, the outcome from SITL truth.
+
+dock-sitl (both vehicles) <- MAVLink/UDP -> dock-target -> Zenoh -> dock-offboard <- MAVLink/UDP -> dock-sitl.
+Ports are picked free on 127.0.0.1 so several demos (or tests) can run side by side.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import socket
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from offboard.supervisor import Line, Supervisor, console_command, free_port
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DemoPorts:
+    offboard_remote_base: int  # chaser companion listens on base, target companion on base + 1
+    gcs_remote: int
+    zenoh: int
+
+    @property
+    def chaser_connection(self) -> str:
+        return f"udpin:127.0.0.1:{self.offboard_remote_base}"
+
+    @property
+    def target_connection(self) -> str:
+        return f"udpin:127.0.0.1:{self.offboard_remote_base + 1}"
+
+    @property
+    def zenoh_endpoint(self) -> str:
+        return f"tcp/127.0.0.1:{self.zenoh}"
+
+
+def pick_ports() -> DemoPorts:
+    for _ in range(50):
+        base = free_port()
+        try:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.bind(("127.0.0.1", base + 1))
+        except OSError:
+            continue
+        return DemoPorts(base, free_port(), free_port(socket.SOCK_STREAM))
+    raise RuntimeError("no two consecutive free UDP ports on loopback")
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    config: Path
+    run_dir: Path
+    seed: int = 1
+    speed_factor: float = 1.0
+    timeout_sim_s: float | None = None  # default: scenario.duration_s
+    quiet: bool = False
+    extra_sitl_args: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    docked: bool
+    dock_time_s: float | None
+    reason: str
+    run_dir: Path
+    offboard_summary: dict | None
+
+
+def start_stack(sup: Supervisor, opts: DemoOptions, ports: DemoPorts) -> None:
+    """Start the three processes (the SITL first; the companions wait for its heartbeats without blocking)."""
+    common = ["--config", str(opts.config)]
+    sup.start(
+        "sitl",
+        console_command("dock-sitl")
+        + common
+        + [
+            "--seed", str(opts.seed),
+            "--speed-factor", str(opts.speed_factor),
+            "--run-dir", str(opts.run_dir / "sitl"),
+            "--offboard-bind-base-port", "0",
+            "--offboard-remote-base-port", str(ports.offboard_remote_base),
+            "--gcs-bind-base-port", "0",
+            "--gcs-remote-port", str(ports.gcs_remote),
+            *opts.extra_sitl_args,
+        ],
+    )
+    start_target(sup, opts, ports)
+    start_offboard(sup, opts, ports)
+
+
+def start_target(sup: Supervisor, opts: DemoOptions, ports: DemoPorts, name: str = "target") -> None:
+    sup.start(
+        name,
+        console_command("dock-target")
+        + ["--config", str(opts.config), "--connection", ports.target_connection, "--zenoh-listen", ports.zenoh_endpoint],
+    )
+
+
+def start_offboard(sup: Supervisor, opts: DemoOptions, ports: DemoPorts) -> None:
+    sup.start(
+        "offboard",
+        console_command("dock-offboard")
+        + [
+            "--config", str(opts.config),
+            "--connection", ports.chaser_connection,
+            "--zenoh-connect", ports.zenoh_endpoint,
+            "--run-dir", str(opts.run_dir / "offboard"),
+            "--exit-after-capture", "1.0",
+        ],
+    )
+
+
+def is_capture(line: Line) -> bool:
+    return line.process == "sitl" and line.tag == "EVENT" and isinstance(line.payload, dict) and line.payload.get("kind") == "captured"
+
+
+def _format_progress(p: dict) -> str:
+    def num(key: str, fmt: str) -> str:
+        v = p.get(key)
+        return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+
+    return f"t={num('t', '6.2f')} s  phase={p.get('phase', '-'):<11} distance={num('distance', '5.2f')} m  speed={num('speed', '4.2f')} m/s  mode={p.get('mode') or '-'}"
+
+
+def run_demo(opts: DemoOptions, stop_flag=None) -> DemoResult:
+    from offboard.config import load_offboard_config
+
+    cfg = load_offboard_config(opts.config)
+    limit_sim = opts.timeout_sim_s or cfg.scenario.duration_s
+    opts.run_dir.mkdir(parents=True, exist_ok=True)
+    ports = pick_ports()
+    (opts.run_dir / "ports.json").write_text(json.dumps(ports.__dict__))
+    capture: Line | None = None
+    last_t = 0.0
+    reason = "timeout"
+    with Supervisor(opts.run_dir) as sup:
+        start_stack(sup, opts, ports)
+        wall_limit = 30.0 + 3.0 * limit_sim / max(opts.speed_factor, 1e-3)
+        deadline = time.monotonic() + wall_limit
+
+        def on_line(line: Line) -> None:
+            nonlocal last_t
+            if line.tag == "PROGRESS" and isinstance(line.payload, dict):
+                t = line.payload.get("t")
+                if isinstance(t, (int, float)):
+                    last_t = float(t)
+                if not opts.quiet:
+                    sys.stdout.write("\r" + _format_progress(line.payload) + "   ")
+                    sys.stdout.flush()
+
+        while time.monotonic() < deadline:
+            if stop_flag is not None and stop_flag.is_set():
+                reason = "interrupted"
+                break
+            dead = [c.name for c in sup.children.values() if not c.alive and c.name != "offboard"]
+            if dead:
+                reason = f"process exited early: {', '.join(dead)}"
+                break
+            capture = sup.wait_for(is_capture, timeout=0.5, on_line=on_line)
+            if capture is not None:
+                reason = "captured"
+                break
+            if last_t > limit_sim:
+                reason = f"not docked within {limit_sim:.1f} s of simulated time"
+                break
+        if not opts.quiet:
+            sys.stdout.write("\n")
+        # Let the offboard process see the capture, write its summary and exit by itself.
+        offboard = sup.children.get("offboard")
+        if capture is not None and offboard is not None:
+            try:
+                offboard.popen.wait(timeout=10)
+            except Exception:  # noqa: BLE001 - it is stopped below either way
+                pass
+    summary_path = opts.run_dir / "offboard" / "offboard_summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else None
+    dock_time = None
+    if capture is not None and isinstance(capture.payload, dict):
+        dock_time = capture.payload.get("t")
+    result = DemoResult(capture is not None, dock_time, reason, opts.run_dir, summary)
+    (opts.run_dir / "demo_result.json").write_text(
+        json.dumps({"docked": result.docked, "dock_time_s": dock_time, "reason": reason, "offboard": summary}, indent=2)
+    )
+    return result
