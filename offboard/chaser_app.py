@@ -47,7 +47,7 @@ def run_chaser(
     try:
         zenoh.open()
         source = zenoh.latest_subscriber(f"{cfg.zenoh.key_prefix}/{target_name}/state")
-        feed = TargetFeed(source, TargetStateValidator(cfg.world.frame, cfg.zenoh.max_sample_age_s), cfg.zenoh.max_sample_age_s)
+        feed = TargetFeed(source, TargetStateValidator(cfg.world.frame, cfg.zenoh.max_sample_age_s, expected_vehicle=target_name), cfg.zenoh.max_sample_age_s)
         companion = ChaserCompanion(cfg, link, feed, planner, run_log, vehicle_clock=vehicle_clock)
         start = time.monotonic()
         last_progress = -1.0
@@ -74,7 +74,7 @@ def run_chaser(
             "vehicle_time_s": companion.vehicle_time_s,
             **companion.stats.summary(),
             "link": dict(link.counters),
-            "target_rejected": dict(feed.validator.counters),
+            "target_samples": feed.validator.counters.as_dict(),
         }
         log.info("summary %s", summary)
         run_log.write("summary", **summary)

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from offboard.config import OffboardConfig
-from offboard.target_state import SCHEMA_VERSION, TargetState, encode
+from offboard.target_state import SCHEMA_VERSION, TargetState, encode, new_epoch
 from offboard.vehicle_link import Attitude, LocalPosition, VehicleLink
 from offboard.zenoh_link import ZenohLink
 
@@ -33,6 +33,7 @@ class TargetPublisher:
         self._last_t = -np.inf
         self._quaternion = np.array([1.0, 0.0, 0.0, 0.0])
         self.seq = 0
+        self.epoch = new_epoch()  # a restarted companion is told apart from a replay
         self.vehicle_time_s: float | None = None
 
     def handle(self, item: object) -> None:
@@ -56,6 +57,7 @@ class TargetPublisher:
                 position=np.asarray(item.position_enu, dtype=float),
                 velocity=np.asarray(item.velocity_enu, dtype=float),
                 quaternion=self._quaternion,
+                epoch=self.epoch,
             )
             self._publish(encode(state))
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 from typing import Protocol
 
-from offboard.target_state import TargetState, TargetStateError, TargetStateValidator, decode
+from offboard.target_state import TargetState, TargetStateValidator
 
 log = logging.getLogger(__name__)
 
@@ -31,12 +31,9 @@ class TargetFeed:
         if got is None:
             return None
         payload, _ = got
-        try:
-            state = decode(payload)
-        except TargetStateError as exc:
-            self.validator.count_malformed(str(exc))
-            return None
-        if not self.validator.accept(state, now_vehicle_s):
+        state = self.validator.accept_payload(payload, now_vehicle_s)
+        if state is None:
+            log.debug("target sample dropped: %s", self.validator.last_reason)
             return None
         self.latest = state
         return state
