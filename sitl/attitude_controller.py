@@ -1,0 +1,72 @@
+"""PX4-like attitude controller at physics rate, in ENU/FLU.
+
+Quaternion error -> body-rate setpoint (P on the error's vector part, rate-limited) -> body torque
+(PID on the rate error, scaled by the inertia, plus the gyroscopic term). Scalar float arithmetic on purpose:
+for 3-vectors it is several times faster than numpy calls in the 1 kHz hot loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+from sitl.config import AttitudeGains
+
+
+def quat_mul(a, b):
+    a0, a1, a2, a3 = a
+    b0, b1, b2, b3 = b
+    return (
+        a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+        a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+        a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+        a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+    )
+
+
+class AttitudeController:
+    def __init__(self, gains: AttitudeGains, inertia: tuple[float, float, float], dt: float) -> None:
+        self._kq = tuple(2.0 * k for k in gains.angle_p)   # 2 * vector part ~ rotation vector for small errors
+        self._max_rate = tuple(math.radians(r) for r in gains.max_rate_deg_s)
+        self._kp = tuple(gains.rate_p)
+        self._ki = tuple(gains.rate_i)
+        self._kd = tuple(g / dt for g in gains.rate_d)
+        self._ilim = tuple(gains.rate_i_limit)
+        self._j = tuple(inertia)
+        self._dt = dt
+        self.reset()
+
+    def reset(self) -> None:
+        self._ix = self._iy = self._iz = 0.0
+        self._prev = (0.0, 0.0, 0.0)
+
+    def update(self, q, omega, q_sp, integrate: bool = True) -> tuple[float, float, float]:
+        """Torque (FLU, N m) driving attitude ``q`` (w, x, y, z; body FLU -> world ENU) to ``q_sp``."""
+        w, x, y, z = q
+        ew, ex, ey, ez = quat_mul((w, -x, -y, -z), q_sp)   # error in the body frame
+        if ew < 0.0:                                        # shortest rotation
+            ex, ey, ez = -ex, -ey, -ez
+        kq, mr = self._kq, self._max_rate
+        rx = min(max(kq[0] * ex, -mr[0]), mr[0])
+        ry = min(max(kq[1] * ey, -mr[1]), mr[1])
+        rz = min(max(kq[2] * ez, -mr[2]), mr[2])
+        wx, wy, wz = omega
+        exr, eyr, ezr = rx - wx, ry - wy, rz - wz
+        ki, lim = self._ki, self._ilim
+        if integrate:
+            dt = self._dt
+            self._ix = min(max(self._ix + ki[0] * exr * dt, -lim[0]), lim[0])
+            self._iy = min(max(self._iy + ki[1] * eyr * dt, -lim[1]), lim[1])
+            self._iz = min(max(self._iz + ki[2] * ezr * dt, -lim[2]), lim[2])
+        kp, kd, j = self._kp, self._kd, self._j
+        px, py, pz = self._prev
+        self._prev = (wx, wy, wz)
+        ax = kp[0] * exr + self._ix - kd[0] * (wx - px)
+        ay = kp[1] * eyr + self._iy - kd[1] * (wy - py)
+        az = kp[2] * ezr + self._iz - kd[2] * (wz - pz)
+        jx, jy, jz = j
+        # tau = J alpha + omega x (J omega)
+        return (
+            jx * ax + (wy * jz * wz - wz * jy * wy),
+            jy * ay + (wz * jx * wx - wx * jz * wz),
+            jz * az + (wx * jy * wy - wy * jx * wx),
+        )

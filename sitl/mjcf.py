@@ -1,0 +1,161 @@
+"""The MuJoCo model of the docking world, built in code from the config (MJCF text, compiled once).
+
+World ENU (z up, gravity -z), bodies FLU. Names are stable and part of the interface:
+
+- ``ground`` (plane), ``obstacle_<i>`` (spheres of ``world.obstacles``, in order)
+- per vehicle ``<name>`` in (``chaser``, ``target``): body ``<name>``; collision geoms ``<name>_body`` (central
+  box) and ``<name>_rotor_<i>`` (rotor discs as cylinders, i = 0..3 in PX4 quad-X motor order); sites
+  ``<name>_interface`` (docking interface) and ``<name>_rotor_site_<i>``
+- chaser only: free joint ``chaser_root``, actuators ``chaser_motor_<i>`` (rotor thrust in N along body z at the
+  rotor, with its yaw reaction torque; first-order motor lag as MuJoCo ``filterexact`` dynamics)
+- the target is a mocap body: its motion is kinematic (``sitl.target_motion``), set every physics step
+- equality ``capture_weld`` (chaser to target, inactive until capture latches it)
+
+The planner builds its chaser-target signed distance from :func:`vehicle_collision_shapes`, so the primitives
+are defined once, here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.config import SitlConfig
+
+VEHICLES: tuple[str, ...] = ("chaser", "target")
+N_ROTORS = 4
+# PX4 quad X (FRD numbering): 1 front-right CCW, 2 rear-left CCW, 3 front-left CW, 4 rear-right CW.
+# In FLU, front = +x and right = -y. A CCW prop (seen from above) pushes the body to yaw clockwise: -z in FLU.
+_ROTOR_DIRS_FLU: tuple[tuple[float, float], ...] = ((1.0, -1.0), (-1.0, 1.0), (1.0, 1.0), (-1.0, -1.0))
+ROTOR_YAW_SIGN: tuple[float, ...] = (-1.0, -1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class CollisionShape:
+    """One collision primitive of a vehicle, in its body FLU frame (MuJoCo size convention)."""
+
+    name: str            # the MuJoCo geom name
+    kind: str            # "box" (size = half extents) | "cylinder" (size = radius, half height)
+    size: tuple[float, ...]
+    pos: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class VehicleInertia:
+    mass: float
+    diag_inertia: tuple[float, float, float]   # about the body FLU axes through the centre of mass, kg m^2
+
+
+def rotor_positions(cfg: SitlConfig, name: str) -> np.ndarray:
+    """(4, 3) rotor centres in body FLU, PX4 motor order."""
+    arm = cfg.vehicle(name).arm_length_m
+    a = arm / math.sqrt(2.0)
+    h = cfg.sitl.airframe.rotor_height
+    return np.array([[sx * a, sy * a, h] for sx, sy in _ROTOR_DIRS_FLU])
+
+
+def vehicle_collision_shapes(cfg: SitlConfig, name: str) -> tuple[CollisionShape, ...]:
+    """The union of primitives that is the vehicle's collision hull (central box + 4 rotor discs)."""
+    af = cfg.sitl.airframe
+    shapes = [CollisionShape(f"{name}_body", "box", tuple(af.body_half_extents), (0.0, 0.0, 0.0))]
+    for i, p in enumerate(rotor_positions(cfg, name)):
+        shapes.append(
+            CollisionShape(f"{name}_rotor_{i}", "cylinder", (af.rotor_radius, af.rotor_half_height),
+                           (float(p[0]), float(p[1]), float(p[2])))
+        )
+    return tuple(shapes)
+
+
+def vehicle_inertia(cfg: SitlConfig, name: str) -> VehicleInertia:
+    """A realistic rigid body: a central box holding ``body_mass_fraction`` of the mass, motors as point masses
+    at the rotor centres. (Example: 1.2 kg, 0.17 m arm -> about diag(0.0081, 0.0081, 0.0156) kg m^2.)"""
+    v = cfg.vehicle(name)
+    af = cfg.sitl.airframe
+    m_body = v.mass_kg * af.body_mass_fraction
+    m_motor = v.mass_kg * (1.0 - af.body_mass_fraction) / N_ROTORS
+    wx, wy, wz = (2.0 * e for e in af.body_half_extents)
+    ixx = m_body / 12.0 * (wy * wy + wz * wz)
+    iyy = m_body / 12.0 * (wx * wx + wz * wz)
+    izz = m_body / 12.0 * (wx * wx + wy * wy)
+    for x, y, z in rotor_positions(cfg, name):
+        ixx += m_motor * (y * y + z * z)
+        iyy += m_motor * (x * x + z * z)
+        izz += m_motor * (x * x + y * y)
+    return VehicleInertia(v.mass_kg, (float(ixx), float(iyy), float(izz)))
+
+
+def max_rotor_thrust(cfg: SitlConfig, name: str) -> float:
+    """Per-rotor thrust limit, N: four of them give collective max thrust / mass = ``max_thrust_per_mass``."""
+    v = cfg.vehicle(name)
+    return v.mass_kg * v.max_thrust_per_mass / N_ROTORS
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{float(x):.9g}" for x in values)
+
+
+def _yaw_quat(yaw_deg: float) -> tuple[float, float, float, float]:
+    half = math.radians(yaw_deg) / 2.0
+    return (math.cos(half), 0.0, 0.0, math.sin(half))
+
+
+def _vehicle_xml(cfg: SitlConfig, name: str, start, rgba: str) -> str:
+    inertia = vehicle_inertia(cfg, name)
+    interface = cfg.docking.chaser_interface if name == "chaser" else cfg.docking.target_interface
+    mocap = ' mocap="true"' if name == "target" else ""
+    joint = f'<freejoint name="{name}_root"/>' if name == "chaser" else ""
+    lines = [
+        f'<body name="{name}" pos="{_fmt(start)}" quat="{_fmt(_yaw_quat(cfg.scenario.yaw_deg))}"{mocap}>',
+        joint,
+        f'<inertial pos="0 0 0" mass="{inertia.mass:.9g}" diaginertia="{_fmt(inertia.diag_inertia)}"/>',
+    ]
+    for s in vehicle_collision_shapes(cfg, name):
+        lines.append(
+            f'<geom name="{s.name}" type="{s.kind}" size="{_fmt(s.size)}" pos="{_fmt(s.pos)}" rgba="{rgba}"/>'
+        )
+    lines.append(f'<site name="{name}_interface" pos="{_fmt(interface)}" size="0.015" rgba="1 1 0 1"/>')
+    for i, p in enumerate(rotor_positions(cfg, name)):
+        lines.append(f'<site name="{name}_rotor_site_{i}" pos="{_fmt(p)}" size="0.005"/>')
+    lines.append("</body>")
+    return "\n".join(line for line in lines if line)
+
+
+def build_mjcf(cfg: SitlConfig) -> str:
+    """MJCF text of the whole world."""
+    g = cfg.world.gravity
+    af = cfg.sitl.airframe
+    tmax = max_rotor_thrust(cfg, "chaser")
+    obstacles = "\n".join(
+        f'<geom name="obstacle_{i}" type="sphere" pos="{_fmt(o.center)}" size="{o.radius:.9g}" rgba="1 0 0 0.4"/>'
+        for i, o in enumerate(cfg.world.obstacles)
+    )
+    if af.motor_tau_s > 0:
+        dyn = f'dyntype="filterexact" dynprm="{af.motor_tau_s:.9g}"'
+    else:
+        dyn = 'dyntype="none"'
+    motors = "\n".join(
+        f'<general name="chaser_motor_{i}" site="chaser_rotor_site_{i}" {dyn} gainprm="1" '
+        f'ctrllimited="true" ctrlrange="0 {tmax:.9g}" gear="0 0 1 0 0 {ROTOR_YAW_SIGN[i] * af.yaw_torque_per_thrust:.9g}"/>'
+        for i in range(N_ROTORS)
+    )
+    return f"""<mujoco model="dronedock">
+<compiler angle="radian" autolimits="true"/>
+<option timestep="{cfg.sitl.physics_dt:.9g}" gravity="0 0 {-g:.9g}" integrator="Euler">
+  <flag energy="disable"/>
+</option>
+<worldbody>
+<geom name="ground" type="plane" size="20 20 0.1" rgba="0.5 0.5 0.5 1"/>
+{obstacles}
+{_vehicle_xml(cfg, "chaser", cfg.scenario.chaser_start, "0 0.8 0.8 1")}
+{_vehicle_xml(cfg, "target", cfg.scenario.target_start, "0.6 0.2 0.8 1")}
+</worldbody>
+<equality>
+<weld name="capture_weld" body1="chaser" body2="target" active="false"/>
+</equality>
+<actuator>
+{motors}
+</actuator>
+</mujoco>
+"""

@@ -1,0 +1,139 @@
+"""The target: a kinematic agent (paper, section IV) following a pluggable nominal motion model, plus a seeded
+random-acceleration disturbance and the drift the wind gives a body through the same linear drag.
+
+Velocity = nominal velocity + deviation u, with du = k_w k (w - u) dt + std sqrt(dt) N(0, I): the deviation
+relaxes toward the wind velocity with the drag time constant (a passive body drifting with the air), scaled by
+``sitl.target_wind_coupling``; ``scenario.target_disturbance_std`` is the random acceleration in m/s^2 per sqrt(s).
+Positions are integrated semi-implicitly, so the reported velocity is exactly the rate at which the body moves.
+New motion models (accelerating, manoeuvring) are additions: implement :class:`TargetMotion` and register it in
+:func:`make_target_motion`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from sitl.config import SitlConfig
+
+_BLOCK = 4096
+
+
+class TargetMotion(Protocol):
+    """Nominal motion relative to the start position: offset, velocity and acceleration at time t (ENU)."""
+
+    def nominal(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float],
+                                         tuple[float, float, float]]: ...
+
+
+@dataclass(frozen=True)
+class Stationary:
+    def nominal(self, t: float):
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class ConstantVelocity:
+    velocity: tuple[float, float, float]
+
+    def nominal(self, t: float):
+        vx, vy, vz = self.velocity
+        return (vx * t, vy * t, vz * t), (vx, vy, vz), (0.0, 0.0, 0.0)
+
+
+def make_target_motion(cfg: SitlConfig) -> TargetMotion:
+    kind = cfg.scenario.target_motion
+    if kind == "stationary":
+        return Stationary()
+    if kind == "constant_velocity":
+        v = cfg.scenario.target_velocity
+        return ConstantVelocity((float(v[0]), float(v[1]), float(v[2])))
+    raise ValueError(f"scenario.target_motion: unknown motion model {kind!r}")
+
+
+class KinematicTarget:
+    """State of the kinematic target; ``step`` advances it by dt given the current wind velocity."""
+
+    def __init__(self, cfg: SitlConfig, motion: TargetMotion, rng: np.random.Generator, bottom_clearance: float):
+        self._motion = motion
+        self._rng = rng
+        self._dt = cfg.sitl.physics_dt
+        self._std = cfg.scenario.target_disturbance_std * math.sqrt(self._dt)
+        self._k = cfg.wind.drag_per_mass * cfg.sitl.target_wind_coupling
+        self._g = cfg.world.gravity
+        self._land_speed = cfg.sitl.position.land_speed
+        self._bottom = bottom_clearance     # body origin height above its lowest point when level
+        self._start = tuple(float(x) for x in cfg.scenario.target_start)
+        self._draws: list[list[float]] = []
+        self._next = _BLOCK
+        self.t = 0.0
+        # drift state: deviation position/velocity from the nominal model
+        self.dpx = self.dpy = self.dpz = 0.0
+        self.ux = self.uy = self.uz = 0.0
+        self.position = list(self._start)
+        self.velocity = [0.0, 0.0, 0.0]
+        self.acceleration = [0.0, 0.0, 0.0]
+        _, v0, _ = motion.nominal(0.0)
+        self.velocity = list(v0)
+        self.behaviour = "motion"   # "motion" | "land" | "fall" (disarmed in the air) | "landed"
+
+    @property
+    def landed(self) -> bool:
+        return self.behaviour == "landed"
+
+    def land(self) -> None:
+        if self.behaviour in ("motion", "fall"):
+            self.behaviour = "land"
+
+    def cut_motors(self) -> None:
+        if self.behaviour != "landed":
+            self.behaviour = "fall"
+
+    def step(self, wx: float, wy: float, wz: float) -> None:
+        dt = self._dt
+        self.t += dt
+        if self.behaviour == "motion":
+            self._step_motion(wx, wy, wz)
+        elif self.behaviour == "landed":
+            self.velocity = [0.0, 0.0, 0.0]
+            self.acceleration = [0.0, 0.0, 0.0]
+        else:
+            p, v = self.position, self.velocity
+            if self.behaviour == "land":
+                v_new = [0.0, 0.0, -self._land_speed]
+            else:
+                v_new = [v[0], v[1], v[2] - self._g * dt]
+            self.acceleration = [(a - b) / dt for a, b in zip(v_new, v)]
+            self.velocity = v_new
+            self.position = [p[0] + v_new[0] * dt, p[1] + v_new[1] * dt, max(p[2] + v_new[2] * dt, self._bottom)]
+            if self.position[2] <= self._bottom:
+                self.behaviour = "landed"
+                self.velocity = [0.0, 0.0, 0.0]
+
+    def _step_motion(self, wx: float, wy: float, wz: float) -> None:
+        dt = self._dt
+        if self._std > 0.0:
+            if self._next >= _BLOCK:
+                self._draws = (self._rng.standard_normal((_BLOCK, 3)) * self._std).tolist()
+                self._next = 0
+            nx, ny, nz = self._draws[self._next]
+            self._next += 1
+        else:
+            nx = ny = nz = 0.0
+        k = self._k
+        ux = self.ux + k * (wx - self.ux) * dt + nx
+        uy = self.uy + k * (wy - self.uy) * dt + ny
+        uz = self.uz + k * (wz - self.uz) * dt + nz
+        ax, ay, az = (ux - self.ux) / dt, (uy - self.uy) / dt, (uz - self.uz) / dt
+        self.ux, self.uy, self.uz = ux, uy, uz
+        self.dpx += ux * dt
+        self.dpy += uy * dt
+        self.dpz += uz * dt
+        (ox, oy, oz), (vx, vy, vz), (nax, nay, naz) = self._motion.nominal(self.t)
+        s = self._start
+        self.position = [s[0] + ox + self.dpx, s[1] + oy + self.dpy, s[2] + oz + self.dpz]
+        self.velocity = [vx + ux, vy + uy, vz + uz]
+        self.acceleration = [nax + ax, nay + ay, naz + az]
