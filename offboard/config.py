@@ -94,6 +94,9 @@ class PlannerWeights(_Strict):
     rho_nu: float = Field(gt=0)
     rho_c: float = Field(gt=0)
     rho_u: float = Field(ge=0)
+    # Linear penalty on the shared slack of the linearised obstacle and chaser-target distance rows (an exact
+    # L-infinity penalty: one slack per constraint family over the horizon).
+    rho_s: float = Field(default=1.0e4, gt=0)
 
 
 class PlannerConfig(_Strict):
@@ -108,6 +111,24 @@ class PlannerConfig(_Strict):
     tau_rp: float = Field(gt=0)
     tau_t: float = Field(gt=0)
     weights: PlannerWeights
+    # Mission geometry of the planner (see offboard/planner.py).
+    standoff_height: float = Field(default=0.6, gt=0)  # standoff point above the docking point along -axis, m
+    cone_lateral_threshold: float = Field(default=0.25, gt=0)  # lateral distance that activates the cone, m
+    cone_activation_margin_deg: float = Field(default=3.0, ge=0)  # activate only this far inside the cone
+    cone_knots: int = Field(default=25, ge=1, le=200)  # final knots carrying the cone (<= horizon)
+    alpha_min: float = Field(default=0.03, ge=0)  # minimum chaser-target signed distance, m
+    collision_activation_margin: float = Field(default=0.3, gt=0)  # bounding-sphere gap that adds a row, m
+    # SCvx trust region on the inputs, in units of each input's range (tilt limit, thrust range).
+    trust_radius_init: float = Field(default=0.5, gt=0)
+    trust_radius_min: float = Field(default=0.05, gt=0)
+    trust_radius_max: float = Field(default=1.0, gt=0)
+    ratio_reject: float = Field(default=0.0)  # accept a step when actual/predicted reduction >= this
+    ratio_shrink: float = Field(default=0.25)  # below this the radius shrinks
+    ratio_grow: float = Field(default=0.7)  # above this the radius grows
+    convergence_tol: float = Field(default=1.0e-3, gt=0)  # predicted reduction / |cost| that ends the SCP
+    brake_gain: float = Field(default=1.5, gt=0)  # brake-and-hover velocity gain, 1/s
+    solver_max_iter: int = Field(default=50, ge=1)  # Clarabel interior-point iteration cap
+    solver_tol: float = Field(default=1.0e-7, gt=0)  # Clarabel gap/feasibility tolerances
 
 
 class EstimatorConfig(_Strict):

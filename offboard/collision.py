@@ -1,0 +1,133 @@
+"""Chaser-target signed distance between unions of primitive shapes, linearised for the SCP.
+
+The planner builds its own tiny MuJoCo model (two bodies, primitive geoms only) and asks MuJoCo's
+``mj_geomDistance`` for the signed distance (negative = penetration depth) and the witness points of each geom
+pair. Tilt is neglected and both vehicles hold the same heading (paper, section II), so the distance depends on
+the relative position only; it is evaluated in the common yaw frame.
+
+Shape layout: THE OFFBOARD COPY of the vehicles' collision primitives. ``sitl/mjcf.py``
+(``vehicle_collision_shapes``) owns the simulator's; the offboard side may not import ``sitl``, so the same
+layout is rebuilt here from config values: a central box plus 4 rotor cylinders at +-arm_length on the
+diagonals. Keep the two in step. The docking interfaces (chaser underside, target top) are sites, not geoms,
+so they never appear in the pairs: contact there is the goal, not a collision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+# Fractions of the arm length / absolute thicknesses of the primitive layout (kept in one place: here).
+BOX_HALF_XY_PER_ARM = 0.45
+BOX_HALF_Z = 0.025
+ROTOR_RADIUS_PER_ARM = 0.38
+ROTOR_HALF_HEIGHT = 0.005
+ROTOR_Z = 0.02
+
+
+@dataclass(frozen=True)
+class Primitive:
+    kind: str  # "box" | "cylinder" (MuJoCo geom type names)
+    size: tuple[float, ...]  # MuJoCo geom size (box: half extents; cylinder: radius, half height)
+    pos: tuple[float, float, float]  # body FLU offset, m
+
+    @property
+    def bounding_radius(self) -> float:
+        if self.kind == "box":
+            return math.sqrt(sum(s * s for s in self.size))
+        return math.hypot(self.size[0], self.size[1])
+
+
+def vehicle_collision_shapes(arm_length: float) -> tuple[Primitive, ...]:
+    """Central box + 4 rotor discs at distance ``arm_length`` from the centre on the body diagonals."""
+    half_xy = BOX_HALF_XY_PER_ARM * arm_length
+    shapes = [Primitive("box", (half_xy, half_xy, BOX_HALF_Z), (0.0, 0.0, 0.0))]
+    r = arm_length / math.sqrt(2.0)
+    for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
+        shapes.append(Primitive("cylinder", (ROTOR_RADIUS_PER_ARM * arm_length, ROTOR_HALF_HEIGHT), (sx * r, sy * r, ROTOR_Z)))
+    return tuple(shapes)
+
+
+def _mjcf(shapes_c: tuple[Primitive, ...], shapes_t: tuple[Primitive, ...]) -> str:
+    def geoms(shapes: tuple[Primitive, ...]) -> str:
+        return "".join(
+            f'<geom type="{s.kind}" size="{" ".join(map(str, s.size))}" pos="{" ".join(map(str, s.pos))}"/>' for s in shapes
+        )
+
+    return (
+        "<mujoco><worldbody>"
+        f'<body name="chaser" mocap="true">{geoms(shapes_c)}</body>'
+        f'<body name="target" mocap="true">{geoms(shapes_t)}</body>'
+        "</worldbody></mujoco>"
+    )
+
+
+@dataclass(frozen=True)
+class CollisionLinearisation:
+    active: np.ndarray  # (K,) bool: rows with a pair close enough to matter
+    distance: np.ndarray  # (K,) signed distance at the nominal relative position (inf where inactive)
+    gradient: np.ndarray  # (K, 3) d distance / d chaser position (zero where inactive)
+
+
+class ChaserTargetDistance:
+    """Signed distance between the chaser and target shape unions as a function of the relative position."""
+
+    def __init__(self, chaser_arm: float, target_arm: float, activation_margin: float = 0.3) -> None:
+        self.shapes_c = vehicle_collision_shapes(chaser_arm)
+        self.shapes_t = vehicle_collision_shapes(target_arm)
+        self._model = mujoco.MjModel.from_xml_string(_mjcf(self.shapes_c, self.shapes_t))
+        self._data = mujoco.MjData(self._model)
+        mujoco.mj_kinematics(self._model, self._data)  # identity orientations; positions are written per query
+        nc, nt = len(self.shapes_c), len(self.shapes_t)
+        self._offset_c = np.array([s.pos for s in self.shapes_c])
+        self._offset_t = np.array([s.pos for s in self.shapes_t])
+        self._data.geom_xpos[nc:] = self._offset_t  # target body at the origin
+        rc = np.array([s.bounding_radius for s in self.shapes_c])
+        rt = np.array([s.bounding_radius for s in self.shapes_t])
+        self._pair_i, self._pair_j = (a.ravel() for a in np.meshgrid(np.arange(nc), np.arange(nt), indexing="ij"))
+        self._pair_offset = self._offset_c[self._pair_i] - self._offset_t[self._pair_j]  # (pairs, 3)
+        self._pair_radius = rc[self._pair_i] + rt[self._pair_j]
+        self._nc = nc
+        self.margin = float(activation_margin)
+        self._fromto = np.zeros(6)
+
+    def distance(self, rel: np.ndarray) -> float:
+        """Signed distance for one relative position (chaser body minus target body, yaw frame)."""
+        d, _ = self._query(np.asarray(rel, float), np.arange(self._pair_i.size))
+        return d
+
+    def _query(self, rel: np.ndarray, pairs: np.ndarray) -> tuple[float, np.ndarray]:
+        m, dat, ft = self._model, self._data, self._fromto
+        dat.geom_xpos[: self._nc] = self._offset_c + rel
+        best, grad = math.inf, np.zeros(3)
+        for p in pairs:
+            i, j = int(self._pair_i[p]), int(self._pair_j[p])
+            d = mujoco.mj_geomDistance(m, dat, i, self._nc + j, 10.0, ft)
+            if d < best:
+                best = d
+                diff = ft[0:3] - ft[3:6]
+                n = np.linalg.norm(diff)
+                if n > 1e-9:
+                    grad = diff / (n if d >= 0 else -n)  # from geom2 towards geom1 in both cases
+                else:  # touching: fall back to the centre-to-centre direction
+                    c = dat.geom_xpos[i] - dat.geom_xpos[self._nc + j]
+                    grad = c / max(np.linalg.norm(c), 1e-9)
+        return best, grad
+
+    def linearise(self, rel: np.ndarray) -> CollisionLinearisation:
+        """Linearise at relative positions ``rel`` (K, 3); pairs whose bounding spheres are farther apart than
+        the activation margin are skipped (vectorised culling, MuJoCo only for the close ones)."""
+        rel = np.asarray(rel, float)
+        k = rel.shape[0]
+        centre = rel[:, None, :] + self._pair_offset[None, :, :]
+        gap = np.linalg.norm(centre, axis=2) - self._pair_radius[None, :]  # (K, pairs) lower bound of distance
+        close = gap < self.margin
+        active = close.any(axis=1)
+        dist = np.full(k, math.inf)
+        grad = np.zeros((k, 3))
+        for idx in np.flatnonzero(active):
+            dist[idx], grad[idx] = self._query(rel[idx], np.flatnonzero(close[idx]))
+        return CollisionLinearisation(active=active, distance=dist, gradient=grad)

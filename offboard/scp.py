@@ -1,0 +1,428 @@
+"""SCP-NMPC core: one SOCP per iteration over a sparsity pattern built once, an SCvx-style trust region.
+
+Decision vector (``N`` knots, ``Kc`` cone knots, blocks in this order)::
+
+    p_1..p_N (3N) | v_1..v_N (3N) | s_1..s_N (3N lag states roll, pitch, a_T) | u_0..u_{N-1} (3N)
+    | nu_0..nu_{N-1} (3N, velocity virtual control) | sigma_cone (Kc) | s_obs (1) | s_col (1)
+
+Why it is lean (``15N + Kc + 2`` variables, ``~26N + 5Kc + 2`` rows for one obstacle):
+  * ``x_0`` is data, and ``w`` is constant over the horizon: neither has variables or rows.
+  * The lag rows ``s_{k+1} = alpha s_k + (1-alpha) u_k`` are the exact discretisation: linear, no virtual control.
+  * ``p_{k+1} = p_k + dt (v_k + v_{k+1})/2`` is exact for the model's discretisation (see ``offboard.model``):
+    linear, no virtual control. The only nonlinear rows are the velocity rows, which carry ``nu``.
+  * The trust region is a box on the (scaled) inputs intersected with the actuator box, so it costs no rows.
+    It bounds every nonlinearity: the lag states are convex combinations of past inputs, so
+    ``|s_k - s_bar_k| <= max_j |u_j - u_bar_j|`` follows, and p, v enter the model linearly.
+  * Linearised obstacle and chaser-target distance rows share one slack per family (an exact L-infinity
+    penalty), the cone has one slack per cone knot as in the paper.
+  * ``P`` is diagonal and constant; per iteration only ``q``, ``b`` and the Jacobian-dependent values of ``A``
+    change, written into preallocated arrays by a single fancy-index.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from offboard.collision import ChaserTargetDistance, CollisionLinearisation
+from offboard.config import OffboardConfig
+from offboard.model import NU, P as PS, S as SS, V as VS, W as WS, ReducedModel
+from offboard.socp_solver import ConeSpec, SocpSolver
+
+
+@dataclass(frozen=True)
+class ScpReference:
+    """What the subproblem tracks, per knot 0..N."""
+
+    position: np.ndarray  # (N+1, 3) chaser body position reference
+    velocity: np.ndarray  # (N+1, 3) velocity reference (the target's predicted velocity)
+    target: np.ndarray  # (N+1, 3) target body position (chaser-target distance)
+    cone_apex: np.ndarray  # (N+1, 3) docking point of the chaser body (cone apex shifted to body origin)
+    cone_active: bool
+
+
+@dataclass(frozen=True)
+class Subproblem:
+    """The data of one convex subproblem (also what the CVXPY reference in benchmarks/ is built from)."""
+
+    x0: np.ndarray
+    x_bar: np.ndarray  # (N+1, 12)
+    u_bar: np.ndarray  # (N, 3)
+    jac_s: np.ndarray  # (N, 3, 3) d acc / d s_k
+    jac_u: np.ndarray  # (N, 3, 3) d acc / d u_k
+    acc_bar: np.ndarray  # (N, 3)
+    u_lo: np.ndarray  # (N, 3) input box including the trust region
+    u_hi: np.ndarray
+    obs_normal: np.ndarray  # (n_obs, N, 3) at knots 1..N
+    obs_offset: np.ndarray  # (n_obs, N): rows  n'p_k >= obs_offset - s_obs
+    col_grad: np.ndarray  # (N, 3)
+    col_offset: np.ndarray  # (N,): rows  g'p_k >= col_offset - s_col (inactive rows: g = 0, offset = -1)
+    ref: ScpReference
+
+
+@dataclass(frozen=True)
+class IterationTiming:
+    assemble_s: float  # linearisation + value assembly + solver.update()
+    solve_s: float
+    total_s: float
+
+
+@dataclass(frozen=True)
+class ScpResult:
+    status: str  # status of the last subproblem solve ("Solved", "AlmostSolved", or Clarabel's failure)
+    ok: bool  # at least one subproblem solved and its inputs adopted
+    inputs: np.ndarray  # (N, 3)
+    states: np.ndarray  # (N+1, 12) nonlinear rollout of inputs
+    iterations: int
+    accepted: int
+    virtual_control_norm: float
+    cone_slack: float
+    cost: float
+    timings: tuple[IterationTiming, ...]
+    collision_s: float  # time of the once-per-replan chaser-target distance linearisation
+
+
+class _Pattern:
+    """Collects (row, col) entries block by block; after ``freeze`` maps entry order to CSC data order."""
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.count = 0
+
+    def add(self, rows: np.ndarray, cols: np.ndarray) -> slice:
+        rows, cols = np.broadcast_arrays(np.asarray(rows).ravel(), np.asarray(cols).ravel())
+        self.rows.append(rows.astype(np.int64))
+        self.cols.append(cols.astype(np.int64))
+        start = self.count
+        self.count += rows.size
+        return slice(start, self.count)
+
+    def freeze(self, shape: tuple[int, int]) -> tuple[sp.csc_matrix, np.ndarray]:
+        rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
+        ids = np.arange(1, rows.size + 1, dtype=float)
+        mat = sp.coo_matrix((ids, (rows, cols)), shape=shape).tocsc()
+        if mat.nnz != rows.size or not np.array_equal(np.sort(mat.data), ids):
+            raise AssertionError("duplicate entries in the SOCP pattern")
+        mat.sort_indices()
+        perm = mat.data.astype(np.int64) - 1  # CSC position i holds entry perm[i]
+        return mat, perm
+
+
+class ScpProblem:
+    """The SOCP pattern and its per-iteration values, plus the SCvx loop around it."""
+
+    def __init__(self, cfg: OffboardConfig) -> None:
+        pc, wt = cfg.planner, cfg.planner.weights
+        self.cfg = cfg
+        self.N = N = pc.horizon
+        self.Kc = Kc = min(pc.cone_knots, N)
+        self.model = ReducedModel(cfg.world.gravity, pc.tau_rp, pc.tau_t, pc.dt)
+        self.dt = dt = pc.dt
+        self.obstacles = np.array([o.center for o in cfg.world.obstacles], float).reshape(-1, 3)
+        self.obstacle_clearance = np.array([max(pc.clearance, o.radius) for o in cfg.world.obstacles], float)
+        n_obs = self.obstacles.shape[0]
+        self.distance = ChaserTargetDistance(cfg.vehicles.chaser.arm_length_m, cfg.vehicles.target.arm_length_m,
+                                             pc.collision_activation_margin)
+        tilt = math.radians(pc.max_tilt_deg)
+        self.u_min = np.array([-tilt, -tilt, pc.thrust_min])
+        self.u_max = np.array([tilt, tilt, pc.thrust_max])
+        self.u_scale = self.u_max - self.u_min  # trust-region units: full range of each input
+        self.u_hover = np.array([0.0, 0.0, cfg.world.gravity])
+        axis = np.asarray(cfg.docking.axis, float)
+        self.axis = axis / np.linalg.norm(axis)
+        self.cos_cone = math.cos(math.radians(cfg.docking.cone_half_angle_deg))
+        self.cone_k = np.arange(N - Kc + 1, N + 1)  # knots (1..N) carrying the cone
+
+        # ------------------------------------------------------------ variable indices
+        k3 = np.arange(3 * N).reshape(N, 3)
+        self.iP, self.iV, self.iS, self.iU, self.iNU = (k3 + j * 3 * N for j in range(5))
+        self.iSIG = 15 * N + np.arange(Kc)
+        self.iSOBS = 15 * N + Kc
+        self.iSCOL = self.iSOBS + 1
+        self.n = n = self.iSCOL + 1
+
+        # ------------------------------------------------------------ rows and entries
+        pat = _Pattern()
+        const_vals: list[tuple[slice, np.ndarray]] = []
+        ks = np.arange(N)
+        r = 0
+        # p rows: p_{k+1} - p_k - dt/2 (v_k + v_{k+1}) = 0
+        rp = r + np.arange(3 * N).reshape(N, 3)
+        r += 3 * N
+        const_vals.append((pat.add(rp, self.iP), np.ones(3 * N)))
+        const_vals.append((pat.add(rp[1:], self.iP[:-1]), -np.ones(3 * (N - 1))))
+        const_vals.append((pat.add(rp, self.iV), -0.5 * dt * np.ones(3 * N)))
+        const_vals.append((pat.add(rp[1:], self.iV[:-1]), -0.5 * dt * np.ones(3 * (N - 1))))
+        # v rows: v_{k+1} - v_k - dt Js_k s_k - dt Ju_k u_k - nu_k = c_k
+        rv = r + np.arange(3 * N).reshape(N, 3)
+        r += 3 * N
+        const_vals.append((pat.add(rv, self.iV), np.ones(3 * N)))
+        const_vals.append((pat.add(rv[1:], self.iV[:-1]), -np.ones(3 * (N - 1))))
+        const_vals.append((pat.add(rv, self.iNU), -np.ones(3 * N)))
+        # (k, i, j) entries: row rv[k, i], column s_{k}[j] / u_k[j]
+        self.sl_js = pat.add(np.broadcast_to(rv[1:, :, None], (N - 1, 3, 3)), np.broadcast_to(self.iS[:-1, None, :], (N - 1, 3, 3)))
+        self.sl_ju = pat.add(np.broadcast_to(rv[:, :, None], (N, 3, 3)), np.broadcast_to(self.iU[:, None, :], (N, 3, 3)))
+        # lag rows: s_{k+1} - alpha s_k - (1 - alpha) u_k = 0
+        rs = r + np.arange(3 * N).reshape(N, 3)
+        r += 3 * N
+        alpha = self.model.alpha
+        const_vals.append((pat.add(rs, self.iS), np.ones(3 * N)))
+        const_vals.append((pat.add(rs[1:], self.iS[:-1]), np.tile(-alpha, N - 1)))
+        const_vals.append((pat.add(rs, self.iU), np.tile(-(1.0 - alpha), N)))
+        self.r_zero = r
+        # input box (trust region intersected with the actuator limits): u <= hi, -u <= -lo
+        self.r_uhi = r + np.arange(3 * N)
+        r += 3 * N
+        self.r_ulo = r + np.arange(3 * N)
+        r += 3 * N
+        const_vals.append((pat.add(self.r_uhi, self.iU.ravel()), np.ones(3 * N)))
+        const_vals.append((pat.add(self.r_ulo, self.iU.ravel()), -np.ones(3 * N)))
+        # obstacle rows: -n'p_k - s_obs <= -(offset)
+        self.r_obs = r + np.arange(n_obs * N).reshape(n_obs, N)
+        r += n_obs * N
+        self.sl_obs = pat.add(np.broadcast_to(self.r_obs[:, :, None], (n_obs, N, 3)), np.broadcast_to(self.iP[None], (n_obs, N, 3)))
+        const_vals.append((pat.add(self.r_obs, self.iSOBS), -np.ones(n_obs * N)))
+        # chaser-target distance rows: -g'p_k - s_col <= -(offset)
+        self.r_col = r + np.arange(N)
+        r += N
+        self.sl_col = pat.add(np.broadcast_to(self.r_col[:, None], (N, 3)), self.iP)
+        const_vals.append((pat.add(self.r_col, self.iSCOL), -np.ones(N)))
+        # slacks >= 0
+        self.r_slack = r + np.arange(Kc + 2)
+        r += Kc + 2
+        const_vals.append((pat.add(self.r_slack, np.concatenate([self.iSIG, [self.iSOBS, self.iSCOL]])), -np.ones(Kc + 2)))
+        self.r_nonneg = r - self.r_zero
+        # speed SOC per knot: (Vmax, v_k)
+        self.r_speed = r + np.arange(4 * N).reshape(N, 4)
+        r += 4 * N
+        const_vals.append((pat.add(self.r_speed[:, 1:], self.iV), -np.ones(3 * N)))
+        # cone SOC per cone knot: ((-a'(p - r) + sigma)/cos, p - r)
+        self.r_cone = r + np.arange(4 * Kc).reshape(Kc, 4)
+        r += 4 * Kc
+        pk = self.iP[self.cone_k - 1]
+        self.sl_cone0 = pat.add(np.broadcast_to(self.r_cone[:, :1], (Kc, 3)), pk)
+        const_vals.append((pat.add(self.r_cone[:, 0], self.iSIG), -np.ones(Kc) / self.cos_cone))
+        self.sl_cone1 = pat.add(self.r_cone[:, 1:], pk)
+        self.m = r
+        cones = ConeSpec(zero=self.r_zero, nonneg=self.r_nonneg, soc=(4,) * (N + Kc))
+
+        A, self._perm = pat.freeze((self.m, n))
+        self._vals = np.zeros(pat.count)
+        for sl, v in const_vals:
+            self._vals[sl] = v
+        self.rv, self.rp, self.rs = rv, rp, rs
+
+        # ------------------------------------------------------------ cost: diagonal P (constant), q per iteration
+        wp = np.tile(np.asarray(wt.q, float), (N, 1))
+        wp[-1] = wt.q_f
+        wv = np.full((N, 3), wt.q_v)
+        wv[-1] = wt.q_v_f
+        ws = np.tile([wt.q_att, wt.q_att, 0.0], (N, 1))
+        ws[-1] = [wt.q_att_f, wt.q_att_f, 0.0]
+        wu = np.tile(np.asarray(wt.r, float), (N, 1))
+        self.wp, self.wv, self.ws, self.wu, self.rho_u = wp, wv, ws, wu, wt.rho_u
+        self.rho_nu, self.rho_c, self.rho_s = wt.rho_nu, wt.rho_c, wt.rho_s
+        diag = np.zeros(n)
+        diag[self.iP] = 2 * wp
+        diag[self.iV] = 2 * wv
+        diag[self.iS] = 2 * ws
+        diag[self.iU] = 2 * (wu + wt.rho_u)
+        diag[self.iNU] = 2 * wt.rho_nu
+        Pm = sp.diags(diag, format="csc")
+        self.P = Pm
+        self._q = np.zeros(n)
+        self._q[self.iSIG] = wt.rho_c
+        self._q[self.iSOBS] = self._q[self.iSCOL] = wt.rho_s
+        self._b = np.zeros(self.m)
+        self._b[self.r_speed[:, 0]] = pc.max_speed
+        self.alpha_min = pc.alpha_min
+        self.last_subproblem: Subproblem | None = None
+        self._col_p = np.zeros((N, 3))
+        # Clarabel equilibrates once, at construction, and scales later updates with that equilibration: build
+        # it on representative values (hover at the origin, cone on, docking point below), not on placeholders.
+        self.solver: SocpSolver | None = None
+        x_rep = np.zeros(12)
+        x_rep[8] = cfg.world.gravity
+        u_rep = np.tile(self.u_hover, (N, 1))
+        apex = np.tile([0.0, 0.0, -0.5], (N + 1, 1))
+        rep = ScpReference(np.zeros((N + 1, 3)), np.zeros((N + 1, 3)), apex, apex, True)
+        X_rep = self.model.rollout(x_rep, u_rep)
+        col = CollisionLinearisation(np.ones(N, bool), np.full(N, 0.5), np.tile([0.0, 0.0, 1.0], (N, 1)))
+        self.assemble(x_rep, X_rep, u_rep, rep, pc.trust_radius_init, col)
+        self.A = sp.csc_matrix((self._vals[self._perm], A.indices, A.indptr), shape=A.shape)
+        self.solver = SocpSolver(Pm, self._q, self.A, self._b, cones, max_iter=pc.solver_max_iter, tol=pc.solver_tol)
+
+    # ------------------------------------------------------------------ costs on trajectories
+    def trajectory_cost(self, X: np.ndarray, U: np.ndarray, ref: ScpReference) -> float:
+        """Stage + terminal cost (no proximal term, no penalties) of knots 1..N and inputs 0..N-1."""
+        dp = X[1:, PS] - ref.position[1:]
+        dv = X[1:, VS] - ref.velocity[1:]
+        du = U - self.u_hover
+        return float(np.sum(self.wp * dp * dp) + np.sum(self.wv * dv * dv) + np.sum(self.ws * X[1:, SS] ** 2)
+                     + np.sum(self.wu * du * du))
+
+    def constraint_penalty(self, X: np.ndarray, ref: ScpReference, col: CollisionLinearisation) -> float:
+        """Exact penalties of the (nonlinear) obstacle and cone constraints, linearised distance rows."""
+        p = X[1:, PS]
+        pen = 0.0
+        if self.obstacles.size:
+            d = np.linalg.norm(p[None] - self.obstacles[:, None], axis=2)
+            pen += self.rho_s * max(0.0, float(np.max(self.obstacle_clearance[:, None] - d)))
+        if ref.cone_active:
+            e = p[self.cone_k - 1] - ref.cone_apex[self.cone_k]
+            viol = np.linalg.norm(e, axis=1) * self.cos_cone + e @ self.axis
+            pen += self.rho_c * float(np.sum(np.maximum(viol, 0.0)))
+        if col.active.any():
+            lin = col.distance + np.einsum("ki,ki->k", col.gradient, p - self._col_p)  # linearised about _col_p
+            pen += self.rho_s * max(0.0, float(np.max(np.where(col.active, self.alpha_min - lin, -np.inf))))
+        return pen
+
+    def merit(self, X: np.ndarray, U: np.ndarray, ref: ScpReference, col: CollisionLinearisation) -> float:
+        return self.trajectory_cost(X, U, ref) + self.constraint_penalty(X, ref, col)
+
+    # ------------------------------------------------------------------ one subproblem
+    def linearise_collision(self, X: np.ndarray, ref: ScpReference, yaw: float) -> CollisionLinearisation:
+        rel = X[1:, PS] - ref.target[1:]
+        c, s = math.cos(yaw), math.sin(yaw)
+        rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> common yaw frame
+        lin = self.distance.linearise(rel @ rot.T)
+        grad = lin.gradient @ rot  # back to world
+        return CollisionLinearisation(lin.active, lin.distance, grad)
+
+    def assemble(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, ref: ScpReference, radius: float,
+                 col: CollisionLinearisation) -> Subproblem:
+        """Write q, b and A's values for the linearisation about (X, U) into the solver."""
+        N, dt, mdl = self.N, self.dt, self.model
+        mean = mdl.step_mean(X[:-1, SS], U)
+        J = mdl.acceleration_jacobian(mean)  # (N, 3, 3)
+        js = J * mdl.beta
+        ju = J * (1.0 - mdl.beta)
+        acc = mdl.acceleration(mean, np.broadcast_to(x0[WS], (N, 3)))
+        vals = self._vals
+        vals[self.sl_js] = (-dt * js[1:]).ravel()
+        vals[self.sl_ju] = (-dt * ju).ravel()
+        b = self._b
+        # dynamics right-hand sides
+        c = dt * (acc - np.einsum("kij,kj->ki", js, X[:-1, SS]) - np.einsum("kij,kj->ki", ju, U))
+        c[0] += x0[VS] + dt * js[0] @ x0[SS]
+        b[self.rv] = c
+        b[self.rp[0]] = x0[PS] + 0.5 * dt * x0[VS]
+        b[self.rs[0]] = mdl.alpha * x0[SS]
+        # input box with the trust region
+        lo = np.maximum(self.u_min, U - radius * self.u_scale)
+        hi = np.minimum(self.u_max, U + radius * self.u_scale)
+        b[self.r_uhi] = hi.ravel()
+        b[self.r_ulo] = -lo.ravel()
+        # obstacles: n'(p - p_o) >= clearance - s, n from the nominal
+        p_bar = X[1:, PS]
+        n_obs = self.obstacles.shape[0]
+        if n_obs:
+            diff = p_bar[None] - self.obstacles[:, None]
+            dist = np.linalg.norm(diff, axis=2, keepdims=True)
+            normal = np.where(dist > 1e-6, diff / np.maximum(dist, 1e-6), np.array([0.0, 0.0, 1.0]))
+            offset = self.obstacle_clearance[:, None] + np.einsum("oki,oi->ok", normal, self.obstacles)
+            vals[self.sl_obs] = (-normal).ravel()
+            b[self.r_obs] = -offset
+        else:
+            normal = np.zeros((0, N, 3))
+            offset = np.zeros((0, N))
+        # chaser-target distance: d_bar + g'(p - p_bar) >= alpha_min - s
+        g = np.where(col.active[:, None], col.gradient, 0.0)
+        col_off = np.where(col.active, self.alpha_min - col.distance + np.einsum("ki,ki->k", g, p_bar), -1.0)
+        vals[self.sl_col] = (-g).ravel()
+        b[self.r_col] = -col_off
+        # cone
+        apex = ref.cone_apex[self.cone_k]
+        if ref.cone_active:
+            vals[self.sl_cone0] = np.tile(self.axis / self.cos_cone, self.Kc)
+            vals[self.sl_cone1] = -1.0
+            b[self.r_cone[:, 0]] = apex @ self.axis / self.cos_cone
+            b[self.r_cone[:, 1:]] = -apex
+        else:
+            vals[self.sl_cone0] = 0.0
+            vals[self.sl_cone1] = 0.0
+            b[self.r_cone[:, 0]] = 1.0
+            b[self.r_cone[:, 1:]] = 0.0
+        # linear cost terms
+        q = self._q
+        q[self.iP] = -2.0 * self.wp * ref.position[1:]
+        q[self.iV] = -2.0 * self.wv * ref.velocity[1:]
+        q[self.iU] = -2.0 * (self.wu * self.u_hover + self.rho_u * U)
+        if self.solver is not None:
+            self.solver.update(q=q, A_data=vals[self._perm], b=b)
+        sub = Subproblem(x0=x0, x_bar=X, u_bar=U, jac_s=js, jac_u=ju, acc_bar=acc, u_lo=lo, u_hi=hi,
+                         obs_normal=normal, obs_offset=offset, col_grad=g, col_offset=col_off, ref=ref)
+        self.last_subproblem = sub
+        return sub
+
+    def objective_constant(self, U: np.ndarray, ref: ScpReference) -> float:
+        """The constant dropped from 1/2 z'Pz + q'z (so the total equals the cost of the formulation)."""
+        return float(np.sum(self.wp * ref.position[1:] ** 2) + np.sum(self.wv * ref.velocity[1:] ** 2)
+                     + np.sum(self.wu * self.u_hover ** 2) + self.rho_u * np.sum(U * U))
+
+    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(states knots 1..N as (N, 9) [p, v, s], inputs (N, 3), nu (N, 3))."""
+        X = np.concatenate([z[self.iP], z[self.iV], z[self.iS]], axis=1)
+        return X, z[self.iU], z[self.iNU]
+
+    # ------------------------------------------------------------------ the SCvx loop
+    def solve(self, x0: np.ndarray, u_init: np.ndarray, ref: ScpReference, yaw: float = 0.0,
+              max_iterations: int | None = None) -> ScpResult:
+        pc = self.cfg.planner
+        iters = pc.max_iterations if max_iterations is None else max_iterations
+        U = np.clip(u_init, self.u_min, self.u_max)
+        X = self.model.rollout(x0, U)
+        t_col = time.perf_counter()
+        col = self.linearise_collision(X, ref, yaw)  # once per replan: the pairs barely move within one
+        collision_s = time.perf_counter() - t_col
+        self._col_p = X[1:, PS].copy()
+        J_ref = self.merit(X, U, ref, col)
+        radius = pc.trust_radius_init
+        timings: list[IterationTiming] = []
+        status, accepted, solved_any = "NotSolved", 0, False
+        best: tuple[float, np.ndarray, np.ndarray, float, float] | None = None
+        nu_norm = cone_slack = 0.0
+        for it in range(iters):
+            t0 = time.perf_counter()
+            self.assemble(x0, X, U, ref, radius, col)
+            t1 = time.perf_counter()
+            res = self.solver.solve()
+            t2 = time.perf_counter()
+            status = res.status
+            if not res.ok:
+                timings.append(IterationTiming(t1 - t0, t2 - t1, time.perf_counter() - t0))
+                break
+            solved_any = True
+            z = res.x
+            U_new = np.clip(z[self.iU], self.u_min, self.u_max)
+            nu = z[self.iNU]
+            L = res.objective + self.objective_constant(U, ref) - self.rho_u * float(np.sum((z[self.iU] - U) ** 2))
+            X_new = self.model.rollout(x0, U_new)
+            J_new = self.merit(X_new, U_new, ref, col)
+            predicted = J_ref - L
+            actual = J_ref - J_new
+            ratio = actual / predicted if predicted > 1e-12 else 1.0
+            cand_nu, cand_sig = float(np.linalg.norm(nu)), float(np.sum(z[self.iSIG]))
+            if best is None or J_new < best[0]:
+                best = (J_new, U_new, X_new, cand_nu, cand_sig)
+            if ratio >= pc.ratio_reject:
+                X, U, J_ref = X_new, U_new, J_new
+                accepted += 1
+                nu_norm, cone_slack = cand_nu, cand_sig
+            if ratio < pc.ratio_shrink:
+                radius = max(pc.trust_radius_min, 0.5 * radius)
+            elif ratio > pc.ratio_grow:
+                radius = min(pc.trust_radius_max, 2.0 * radius)
+            timings.append(IterationTiming(t1 - t0, t2 - t1, time.perf_counter() - t0))
+            if ratio >= pc.ratio_reject and predicted <= pc.convergence_tol * max(abs(J_ref), 1.0):
+                break
+        if solved_any and accepted == 0 and best is not None:
+            J_ref, U, X, nu_norm, cone_slack = best
+        return ScpResult(status=status, ok=solved_any, inputs=U, states=X, iterations=len(timings),
+                         accepted=accepted, virtual_control_norm=nu_norm, cone_slack=cone_slack, cost=J_ref,
+                         timings=tuple(timings), collision_s=collision_s)
