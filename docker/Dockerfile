@@ -1,0 +1,21 @@
+# dronedock: one image for every service of the compose demo (dock-sitl, dock-target, dock-offboard).
+# Build from the repository root:  docker build -f docker/Dockerfile -t dronedock .
+FROM python:3.11-slim AS build
+WORKDIR /src
+COPY pyproject.toml README.md ./
+COPY offboard ./offboard
+COPY sitl ./sitl
+RUN python -m venv /opt/dronedock \
+ && /opt/dronedock/bin/pip install --no-cache-dir --upgrade pip \
+ && /opt/dronedock/bin/pip install --no-cache-dir .
+
+FROM python:3.11-slim
+# Runtime only: the venv with wheels, the configs, a non-root user; no compilers or pip caches.
+COPY --from=build /opt/dronedock /opt/dronedock
+COPY configs /app/configs
+RUN useradd --create-home --uid 1000 dock && mkdir -p /runs && chown dock:dock /runs
+USER dock
+WORKDIR /app
+ENV PATH=/opt/dronedock/bin:$PATH PYTHONUNBUFFERED=1 MUJOCO_GL=egl
+VOLUME ["/runs"]
+CMD ["dock-sitl", "--help"]
