@@ -1,0 +1,165 @@
+"""Byte transports under the MAVLink endpoints: UDP as PX4 SITL lays it out, and an in-memory pipe for lockstep.
+
+Both give the endpoint the same three operations: ``receive()`` (everything that arrived since the last call,
+never blocking), ``send(frame)`` and ``latch(source)`` (called by the endpoint once a packet from ``source``
+decoded as valid MAVLink: PX4 learns its remote from the first valid packet and then keeps it, so junk from
+another port never moves it).
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import socket
+from collections import deque
+from dataclasses import dataclass
+from typing import Protocol
+
+log = logging.getLogger(__name__)
+
+Address = tuple[str, int]
+
+
+@dataclass(frozen=True)
+class Received:
+    data: bytes
+    source: Address | None
+
+
+class Transport(Protocol):
+    datagram_mode: bool
+
+    def receive(self) -> list[Received]: ...
+
+    def send(self, frame: bytes) -> None: ...
+
+    def latch(self, source: Address | None) -> None: ...
+
+    def describe(self) -> str: ...
+
+    def fileno(self) -> int | None: ...
+
+    def close(self) -> None: ...
+
+
+class UdpTransport:
+    """Non-blocking UDP socket bound to ``bind``; sends to ``default_remote`` until a valid packet latches one."""
+
+    datagram_mode = True
+    _MAX_DATAGRAMS_PER_POLL = 512  # bound the work of one poll under a flood; the rest waits for the next poll
+
+    def __init__(self, bind: Address, default_remote: Address) -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setblocking(False)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            sock.bind(bind)
+        except OSError:
+            sock.close()
+            raise
+        self._sock = sock
+        self.local_address: Address = sock.getsockname()
+        self.remote: Address = default_remote
+        self.latched = False
+        self.tx_errors = 0
+        self._last_tx_error: int | None = None
+
+    def fileno(self) -> int | None:
+        return self._sock.fileno() if self._sock.fileno() >= 0 else None
+
+    def receive(self) -> list[Received]:
+        out: list[Received] = []
+        for _ in range(self._MAX_DATAGRAMS_PER_POLL):
+            try:
+                data, source = self._sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as exc:
+                # ICMP port-unreachable from an earlier send shows up here on some systems: not fatal.
+                if exc.errno not in (errno.ECONNREFUSED, errno.ECONNRESET):
+                    log.warning("udp %s: receive error: %s", self.local_address, exc)
+                continue
+            out.append(Received(data, (source[0], source[1])))
+        return out
+
+    def latch(self, source: Address | None) -> None:
+        if not self.latched and source is not None:
+            self.latched = True
+            if source != self.remote:
+                log.info("udp %s: remote latched to %s:%d", self.describe(), source[0], source[1])
+            self.remote = source
+
+    def send(self, frame: bytes) -> None:
+        try:
+            self._sock.sendto(frame, self.remote)
+        except OSError as exc:
+            # Nobody listening yet, or a full buffer: a real autopilot keeps flying; count and log once per kind.
+            self.tx_errors += 1
+            if exc.errno != self._last_tx_error:
+                self._last_tx_error = exc.errno
+                log.info("udp %s: send to %s failed: %s", self.describe(), self.remote, exc)
+
+    def describe(self) -> str:
+        host, port = self.local_address
+        return f"udp {host}:{port} -> {self.remote[0]}:{self.remote[1]}"
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+class BytePipe:
+    """Two in-memory byte queues: the SITL's end (a Transport) and the client's end (``write`` / ``read``)."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._to_sitl: deque[bytes] = deque()
+        self._to_client: deque[bytes] = deque()
+        self.sitl_end = _PipeSitlEnd(self)
+        self.client_end = PipeClientEnd(self)
+
+
+class PipeClientEnd:
+    """What a lockstep client holds: real MAVLink frames in and out."""
+
+    def __init__(self, pipe: BytePipe) -> None:
+        self._pipe = pipe
+
+    def write(self, data: bytes) -> None:
+        if data:
+            self._pipe._to_sitl.append(bytes(data))
+
+    def read(self) -> bytes:
+        q = self._pipe._to_client
+        out = b"".join(q)
+        q.clear()
+        return out
+
+
+class _PipeSitlEnd:
+    datagram_mode = False  # a byte stream: a frame split across writes is still one frame
+
+    def __init__(self, pipe: BytePipe) -> None:
+        self._pipe = pipe
+
+    def receive(self) -> list[Received]:
+        q = self._pipe._to_sitl
+        if not q:
+            return []
+        data = b"".join(q)
+        q.clear()
+        return [Received(data, None)]
+
+    def send(self, frame: bytes) -> None:
+        self._pipe._to_client.append(frame)
+
+    def latch(self, source: Address | None) -> None:
+        pass
+
+    def describe(self) -> str:
+        return f"pipe {self._pipe.name}"
+
+    def fileno(self) -> int | None:
+        return None
+
+    def close(self) -> None:
+        pass
