@@ -152,7 +152,7 @@ def build_mjcf(cfg: SitlConfig) -> str:
 {_vehicle_xml(cfg, "target", cfg.scenario.target_start, "0.6 0.2 0.8 1")}
 </worldbody>
 <equality>
-<weld name="capture_weld" body1="chaser" body2="target" active="false"/>
+<weld name="capture_weld" body1="chaser" body2="target" active="false" solref="0.004 1" solimp="0.95 0.99 0.001"/>
 </equality>
 <actuator>
 {motors}

@@ -1,0 +1,63 @@
+"""The kinematic target: motion models, disturbance, reported velocity is its real velocity."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sitl.config import load_sitl_config
+from sitl.target_motion import ConstantVelocity, Stationary, make_target_motion
+from sitl.world import World
+
+PAPER = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
+
+
+def test_motion_models_from_config():
+    cfg = load_sitl_config(PAPER)
+    assert isinstance(make_target_motion(cfg), Stationary)
+    cv = make_target_motion(load_sitl_config(PAPER, {"scenario": {"target_motion": "constant_velocity"}}))
+    assert isinstance(cv, ConstantVelocity) and cv.velocity == (0.15, 0.10, 0.0)
+
+
+def test_constant_velocity_target_without_disturbance_moves_exactly_at_table_one_velocity():
+    cfg = load_sitl_config(PAPER, {"scenario": {"target_motion": "constant_velocity", "target_disturbance_std": 0.0},
+                                   "wind": {"sigma": 0.0}})
+    world = World(cfg, seed=0)
+    world.step(2000)
+    t = world.truth("target")
+    assert np.allclose(t.velocity, [0.15, 0.10, 0.0])
+    assert np.allclose(t.position, np.array(cfg.scenario.target_start) + 2.0 * np.array([0.15, 0.10, 0.0]))
+    assert np.allclose(world.data.mocap_pos[0], t.position)       # the MuJoCo body is where we say
+
+
+def test_reported_target_velocity_is_the_rate_its_body_moves():
+    cfg = load_sitl_config(PAPER, {"scenario": {"target_motion": "constant_velocity"}, "wind": {"sigma": 0.5}})
+    world = World(cfg, seed=9)
+    world.step(3000)
+    p0 = world.truth("target").position
+    world.step(1)
+    t1 = world.truth("target")
+    assert np.allclose((t1.position - p0) / world.dt, t1.velocity, atol=1e-9)
+    assert np.linalg.norm(t1.velocity - [0.15, 0.10, 0.0]) > 1e-3     # disturbed, not the nominal
+
+
+def test_target_drifts_with_the_wind():
+    cfg = load_sitl_config(PAPER, {"scenario": {"target_disturbance_std": 0.0}, "wind": {"sigma": 0.5}})
+    world = World(cfg, seed=1)
+    world.step(8000)
+    w = world.wind.velocity
+    v = world.truth("target").velocity
+    assert np.linalg.norm(w) > 0.3
+    assert np.dot(v, w) > 0.0            # drifting downwind
+
+
+def test_target_land_descends_and_reports_landed():
+    cfg = load_sitl_config(PAPER)
+    world = World(cfg, seed=0)
+    world.command_land("target")
+    world.step(500)
+    assert world.truth("target").velocity[2] == pytest.approx(-cfg.sitl.position.land_speed)
+    world.step(2000)
+    truth = world.truth("target")
+    assert truth.landed and truth.position[2] == pytest.approx(0.03)
+    assert [c for c in world.collisions if c.vehicle == "target"] == []
