@@ -472,7 +472,7 @@ class VehicleEndpoint:
         if msg.tc1 != 0:
             return  # a reply to someone else's request
         link.send(
-            link.factory.timesync_encode(int(round(now_s * 1e9)), msg.ts1, msg.get_srcSystem(), msg.get_srcComponent())
+            link.factory.timesync_encode(int(round(now_s * 1e9)), msg.ts1)
         )
 
     def _on_ping(self, link: MavlinkLink, msg: MAVLinkMessage, now_s: float) -> None:
