@@ -1,0 +1,99 @@
+"""Typed telemetry the vehicle link decodes, already in the project's frames (world ENU, body FLU).
+
+Kept apart from vehicle_link.py so that consumers (the loop, the target companion, logs) never import pymavlink.
+Times: ``time_boot_s`` is the vehicle clock (MAVLink time_boot_ms / 1000, simulation time in the SITL);
+``*_wall`` fields are the companion's ``time.monotonic()`` at receipt (monotonic wall-rate clock).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _frozen_array(obj: object, name: str, size: int) -> None:
+    arr = np.array(getattr(obj, name), dtype=float).reshape(size)
+    arr.setflags(write=False)
+    object.__setattr__(obj, name, arr)
+
+
+@dataclass(frozen=True, eq=False)
+class LocalPosition:
+    """LOCAL_POSITION_NED converted to ENU."""
+
+    time_boot_s: float
+    position_enu: np.ndarray
+    velocity_enu: np.ndarray
+
+    def __post_init__(self) -> None:
+        _frozen_array(self, "position_enu", 3)
+        _frozen_array(self, "velocity_enu", 3)
+
+
+@dataclass(frozen=True, eq=False)
+class Attitude:
+    """ATTITUDE_QUATERNION (or ATTITUDE) converted to q_enu_flu and FLU body rates (rad/s)."""
+
+    time_boot_s: float
+    quaternion_enu_flu: np.ndarray
+    body_rates_flu: np.ndarray
+
+    def __post_init__(self) -> None:
+        _frozen_array(self, "quaternion_enu_flu", 4)
+        _frozen_array(self, "body_rates_flu", 3)
+
+
+@dataclass(frozen=True)
+class VehicleStatus:
+    """HEARTBEAT (+ EXTENDED_SYS_STATE's landed state) of the autopilot."""
+
+    armed: bool
+    custom_mode: int
+    mode_name: str  # PX4 names: "OFFBOARD", "AUTO.LOITER", "POSCTL", ...
+    landed_state: int  # MAV_LANDED_STATE: 0 undefined, 1 on ground, 2 in air, 3 takeoff, 4 landing
+    system_status: int  # MAV_STATE: 3 standby, 4 active, 5 critical
+    last_heartbeat_wall: float
+    base_mode: int = 0
+    autopilot: int = 0
+
+    @property
+    def offboard(self) -> bool:
+        return self.mode_name == "OFFBOARD"
+
+    @property
+    def hold(self) -> bool:
+        return self.mode_name == "AUTO.LOITER"
+
+    @property
+    def in_air(self) -> bool:
+        return self.landed_state == 2
+
+
+@dataclass(frozen=True)
+class CommandAck:
+    """COMMAND_ACK from the autopilot; ``count`` numbers the acks of this command id since the link opened."""
+
+    command: int
+    result: int  # MAV_RESULT: 0 accepted, 1 temporarily rejected, 2 denied, 3 unsupported, 4 failed
+    wall_time: float
+    count: int
+
+    @property
+    def accepted(self) -> bool:
+        return self.result == 0
+
+
+@dataclass(frozen=True)
+class StatusText:
+    severity: int
+    text: str
+    wall_time: float
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """The autopilot's heartbeat appeared (connected=True) or has been missing for the link timeout (False)."""
+
+    connected: bool
+    wall_time: float

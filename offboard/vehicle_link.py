@@ -1,0 +1,521 @@
+"""The MAVLink 2 link from the companion to its autopilot: the only offboard module that imports pymavlink.
+
+What it does (PROTOCOL.md): owns one UDP socket, decodes the autopilot's telemetry into typed ENU/FLU records
+(telemetry.py), tracks heartbeat / mode / armed / landed state, sends the companion's own HEARTBEAT, commands
+(arm, OFFBOARD, Hold, message rates) and SET_ATTITUDE_TARGET converted to NED/FRD. Nothing here blocks: the
+constructor only opens the socket, ``poll()`` reads what has arrived, commands are fire-and-forget with their
+COMMAND_ACKs picked up by later polls (``last_ack``). Retrying a refused OFFBOARD request is the caller's policy.
+
+Connection strings (pymavlink's forms, UDP only for now):
+- ``udpin:HOST:PORT`` (alias ``udp:``): bind HOST:PORT and answer whoever the autopilot is. As PX4 does, the
+  remote address is latched from the first valid MAVLink frame of ``target_system`` and kept while the link is
+  up; junk or frames from another address do not move it (counted in ``rx_other_address``). After a link loss the
+  next valid heartbeat may re-latch (an autopilot that restarted on a new port).
+- ``udpout:HOST:PORT``: send to HOST:PORT from an ephemeral port, receive the replies there.
+Serial/TCP would be one more transport class here; the rest of the module does not care.
+
+Bad input never raises out of ``poll()``: junk datagrams, CRC/signature failures (``rx_junk``), truncated frames,
+non-finite values (``rx_dropped_nan``) and impossible values (``rx_dropped_bad``) are dropped and counted.
+Outgoing setpoints are checked instead, loudly: ``send_attitude_target`` raises ValueError on NaN/inf, a
+non-unit quaternion or a thrust outside [0, 1], so nothing invalid ever reaches the wire.
+
+MAVLink 2 signing: with ``signing_key`` set, outgoing frames are signed and unsigned/badly signed incoming frames
+are dropped and counted (``rx_bad_signature``). The key is 64 hex characters (the 32-byte secret) or any other
+string, which is hashed with SHA-256 into the secret (MAVProxy's ``signing setup <passphrase>`` convention).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")  # if anything imports mavutil after us, it must speak MAVLink 2 too
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from offboard.frames import (  # noqa: E402
+    UNIT_QUATERNION_TOLERANCE,
+    frd_to_flu,
+    ned_to_enu,
+    quat_enu_flu_to_ned_frd,
+    quat_from_euler_zyx,
+    quat_ned_frd_to_enu_flu,
+)
+from offboard.telemetry import (  # noqa: E402  (re-exported: consumers import them from here or telemetry)
+    Attitude,
+    CommandAck,
+    LinkEvent,
+    LocalPosition,
+    StatusText,
+    VehicleStatus,
+)
+
+__all__ = [
+    "Attitude", "CommandAck", "LinkCounters", "LinkEvent", "LocalPosition", "StatusText", "VehicleLink",
+    "VehicleStatus", "px4_mode_name", "parse_connection",
+]
+
+log = logging.getLogger(__name__)
+
+AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1
+LINK_TIMEOUT_S = 2.0  # no heartbeat for this long = link lost
+_MAX_DATAGRAMS_PER_POLL = 2000  # bounds one poll's work even under a flood
+
+# MAVLink ids used here (common.xml)
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_PX4 = 12
+MAV_STATE_ACTIVE = 4
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+ARM_FORCE_MAGIC = 21196.0
+ATTITUDE_TARGET_TYPE_MASK = 7  # ignore body roll/pitch/yaw rates: attitude + thrust
+
+# PX4 custom_mode: main mode in bits 16-23, sub mode in bits 24-31 (px4_custom_mode.h)
+PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
+                  8: "RATTITUDE"}
+PX4_AUTO_SUB_MODES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET",
+                      9: "PRECLAND"}
+PX4_MAIN_OFFBOARD = 6
+PX4_MAIN_AUTO = 4
+PX4_AUTO_LOITER = 3
+
+
+def px4_mode_name(custom_mode: int) -> str:
+    """PX4 custom_mode -> "OFFBOARD", "AUTO.LOITER", ...; unknown numbers are named, not guessed."""
+    main = (custom_mode >> 16) & 0xFF
+    sub = (custom_mode >> 24) & 0xFF
+    name = PX4_MAIN_MODES.get(main)
+    if name is None:
+        return f"UNKNOWN(0x{custom_mode:08x})"
+    if main == PX4_MAIN_AUTO:
+        return f"AUTO.{PX4_AUTO_SUB_MODES.get(sub, f'SUB{sub}')}"
+    return name
+
+
+def parse_connection(connection: str) -> tuple[str, str, int]:
+    """``udpin:HOST:PORT`` / ``udp:`` / ``udpout:HOST:PORT`` -> (kind, host, port); ValueError otherwise."""
+    parts = connection.split(":")
+    if len(parts) != 3 or parts[0] not in ("udpin", "udp", "udpout"):
+        raise ValueError(
+            f"unsupported MAVLink connection {connection!r}: expected udpin:HOST:PORT or udpout:HOST:PORT"
+        )
+    try:
+        port = int(parts[2])
+    except ValueError:
+        raise ValueError(f"MAVLink connection {connection!r}: port is not a number") from None
+    if not 0 <= port <= 65535:
+        raise ValueError(f"MAVLink connection {connection!r}: port out of range")
+    return ("udpout" if parts[0] == "udpout" else "udpin"), parts[1], port
+
+
+def signing_secret(key: str) -> bytes:
+    key = key.strip()
+    if len(key) == 64:
+        try:
+            return bytes.fromhex(key)
+        except ValueError:
+            pass
+    return hashlib.sha256(key.encode("utf-8")).digest()
+
+
+@dataclass
+class LinkCounters:
+    """What the link received, dropped and sent. Mapping-like, so ``dict(link.counters)`` gives a log record."""
+
+    rx_datagrams: int = 0
+    rx_ok: int = 0  # decoded frames from the target autopilot
+    rx_junk: int = 0  # bytes that are not MAVLink, bad CRC, unknown/invalid frames
+    rx_bad_signature: int = 0
+    rx_truncated: int = 0  # a datagram that ended inside a frame
+    rx_dropped_nan: int = 0
+    rx_dropped_bad: int = 0  # valid frame, unusable content (non-unit quaternion, ...)
+    rx_other_source: int = 0  # another system or component
+    rx_other_address: int = 0  # the target's frames from an address other than the latched one
+    tx_frames: int = 0
+    tx_no_peer: int = 0  # nothing to send to yet (udpin before the autopilot spoke)
+    tx_errors: int = 0
+    link_losses: int = 0
+    peer_latches: int = 0
+
+    def keys(self) -> list[str]:
+        return [f.name for f in fields(self)]
+
+    def __getitem__(self, key: str) -> int:
+        return getattr(self, key)
+
+
+class _Writer:
+    """pymavlink's MAVLink.send writes packed frames to ``file``; this one sends them to the latched peer."""
+
+    def __init__(self, link: "VehicleLink") -> None:
+        self._link = link
+
+    def write(self, buf: bytes) -> None:
+        self._link._sendto(bytes(buf))
+
+
+class VehicleLink:
+    def __init__(
+        self,
+        connection: str,
+        source_system: int,
+        source_component: int,
+        target_system: int,
+        signing_key: str | None = None,
+        link_timeout_s: float = LINK_TIMEOUT_S,
+        wall_clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        """Opens (binds) the socket only; no waits. ``connection`` as ``udpin:127.0.0.1:14540``."""
+        for name, value in (("source_system", source_system), ("source_component", source_component),
+                            ("target_system", target_system)):
+            if not 1 <= int(value) <= 255:
+                raise ValueError(f"VehicleLink: {name} must be in 1..255 (got {value})")
+        self.connection = connection
+        self.source_system = int(source_system)
+        self.source_component = int(source_component)
+        self.target_system = int(target_system)
+        self.link_timeout_s = float(link_timeout_s)
+        self._wall = wall_clock
+        kind, host, port = parse_connection(connection)
+        self._kind = kind
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.setblocking(False)
+            if kind == "udpin":
+                self._sock.bind((host, port))
+                self._peer: tuple[str, int] | None = None
+            else:
+                self._sock.bind(("127.0.0.1" if host.startswith("127.") or host == "localhost" else "0.0.0.0", 0))
+                self._peer = (socket.gethostbyname(host), port)
+        except OSError:
+            self._sock.close()
+            raise
+        self._mav = mavlink2.MAVLink(_Writer(self), srcSystem=self.source_system, srcComponent=self.source_component)
+        self._mav.robust_parsing = True  # junk becomes BAD_DATA records (counted), never an exception
+        if signing_key:
+            self._mav.signing.secret_key = signing_secret(signing_key)
+            self._mav.signing.sign_outgoing = True
+            self._mav.signing.allow_unsigned_callback = None  # unsigned in = dropped
+            self._mav.signing.link_id = 0
+            self._mav.signing.timestamp = int(max(0.0, time.time() - 1420070400) * 100_000)  # 10 us since 2015
+        self.counters = LinkCounters()
+        self.status: VehicleStatus | None = None
+        self.vehicle_time_s: float | None = None
+        self._last_heartbeat_wall = -math.inf
+        self._was_connected = False
+        self._landed_state = 0
+        self._acks: dict[int, CommandAck] = {}
+        self._ack_counts: dict[int, int] = {}
+        self._sent_counts: dict[int, int] = {}
+        self._closed = False
+
+    # ---- lifecycle -------------------------------------------------------------------------------------------
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._sock.close()
+
+    def __enter__(self) -> "VehicleLink":
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """The bound (host, port); with ``udpin:127.0.0.1:0`` this tells a peer where to send."""
+        return self._sock.getsockname()
+
+    @property
+    def peer_address(self) -> tuple[str, int] | None:
+        return self._peer
+
+    @property
+    def connected(self) -> bool:
+        """A heartbeat from target_system compid 1 arrived within the link timeout."""
+        return self._wall() - self._last_heartbeat_wall <= self.link_timeout_s
+
+    # ---- receiving ------------------------------------------------------------------------------------------
+    def poll(self) -> list[object]:
+        """Read every datagram that has arrived; decoded telemetry in arrival order (never blocks, never raises
+        on bad input). Also reports link transitions as LinkEvent."""
+        out: list[object] = []
+        if self._closed:
+            return out
+        for _ in range(_MAX_DATAGRAMS_PER_POLL):
+            try:
+                data, addr = self._sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:  # ICMP port unreachable after a udpout send: nobody listens yet
+                continue
+            except OSError as exc:
+                log.warning("MAVLink socket receive failed: %s", exc)
+                break
+            self.counters.rx_datagrams += 1
+            self._handle_datagram(data, addr, out)
+        connected = self.connected
+        if connected != self._was_connected:
+            self._was_connected = connected
+            if connected:
+                log.info("autopilot sysid %d connected from %s", self.target_system, self._peer)
+            else:
+                self.counters.link_losses += 1
+                log.warning("autopilot sysid %d: no heartbeat for %.1f s, link lost", self.target_system,
+                            self.link_timeout_s)
+            out.append(LinkEvent(connected, self._wall()))
+        return out
+
+    def _handle_datagram(self, data: bytes, addr: tuple[str, int], out: list[object]) -> None:
+        try:
+            msgs = self._mav.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raising on something robust parsing missed: still only junk
+            log.debug("MAVLink parse error: %s", exc)
+            msgs = []
+            self.counters.rx_junk += 1
+        if self._mav.buf_len() > 0:
+            # A UDP datagram carries whole frames; leftover bytes are a truncated frame. Drop them so they
+            # cannot be glued to the next datagram.
+            self.counters.rx_truncated += 1
+            self._mav.buf = bytearray()
+            self._mav.buf_index = 0
+            self._mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        for msg in msgs:
+            mtype = msg.get_type()
+            if mtype == "BAD_DATA":
+                if "signature" in str(getattr(msg, "reason", "")).lower():
+                    self.counters.rx_bad_signature += 1
+                else:
+                    self.counters.rx_junk += 1
+                continue
+            if msg.get_srcSystem() != self.target_system or msg.get_srcComponent() != AUTOPILOT_COMPONENT:
+                self.counters.rx_other_source += 1
+                continue
+            if not self._accept_address(addr, mtype):
+                self.counters.rx_other_address += 1
+                continue
+            try:
+                item = self._decode(msg, mtype)
+            except (ValueError, TypeError, AttributeError) as exc:
+                self.counters.rx_dropped_bad += 1
+                log.debug("dropped %s: %s", mtype, exc)
+                continue
+            self.counters.rx_ok += 1
+            if item is not None:
+                out.append(item)
+
+    def _accept_address(self, addr: tuple[str, int], mtype: str) -> bool:
+        if self._kind != "udpin":
+            return True
+        if self._peer == addr:
+            return True
+        # Latch on the first valid frame; re-latch only on a heartbeat after the link was lost.
+        if self._peer is None or (mtype == "HEARTBEAT" and not self.connected):
+            if self._peer is not None:
+                log.warning("autopilot moved from %s to %s", self._peer, addr)
+            self._peer = addr
+            self.counters.peer_latches += 1
+            return True
+        return False
+
+    def _decode(self, msg: object, mtype: str) -> object | None:
+        now = self._wall()
+        if mtype == "LOCAL_POSITION_NED":
+            pos = (msg.x, msg.y, msg.z)
+            vel = (msg.vx, msg.vy, msg.vz)
+            if not all(math.isfinite(v) for v in pos + vel):
+                self.counters.rx_dropped_nan += 1
+                return None
+            t = self._vehicle_time(msg.time_boot_ms)
+            return LocalPosition(t, ned_to_enu(np.array(pos)), ned_to_enu(np.array(vel)))
+        if mtype == "ATTITUDE_QUATERNION":
+            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)
+            rates = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(rates))):
+                self.counters.rx_dropped_nan += 1
+                return None
+            if abs(float(np.linalg.norm(q)) - 1.0) > UNIT_QUATERNION_TOLERANCE:
+                raise ValueError(f"quaternion norm {np.linalg.norm(q):.4f}")
+            t = self._vehicle_time(msg.time_boot_ms)
+            return Attitude(t, quat_ned_frd_to_enu_flu(q), frd_to_flu(rates))
+        if mtype == "ATTITUDE":
+            vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+            if not all(math.isfinite(v) for v in vals):
+                self.counters.rx_dropped_nan += 1
+                return None
+            t = self._vehicle_time(msg.time_boot_ms)
+            q_ned = quat_from_euler_zyx(msg.roll, msg.pitch, msg.yaw)
+            return Attitude(t, quat_ned_frd_to_enu_flu(q_ned), frd_to_flu(np.array(vals[3:])))
+        if mtype == "HEARTBEAT":
+            if msg.type == MAV_TYPE_ONBOARD_CONTROLLER:  # another companion using the autopilot's ids: not it
+                raise ValueError("heartbeat from an onboard controller")
+            self._last_heartbeat_wall = now
+            self.status = self._status(msg.base_mode, msg.custom_mode, msg.system_status, msg.autopilot, now)
+            return self.status
+        if mtype == "EXTENDED_SYS_STATE":
+            changed = msg.landed_state != self._landed_state
+            self._landed_state = int(msg.landed_state)
+            if self.status is not None and changed:
+                s = self.status
+                self.status = self._status(s.base_mode, s.custom_mode, s.system_status, s.autopilot,
+                                           s.last_heartbeat_wall)
+                return self.status
+            return None
+        if mtype == "COMMAND_ACK":
+            addressed = getattr(msg, "target_system", 0)
+            if addressed not in (0, self.source_system):
+                raise ValueError(f"ack addressed to system {addressed}")
+            count = self._ack_counts.get(msg.command, 0) + 1
+            self._ack_counts[msg.command] = count
+            ack = CommandAck(int(msg.command), int(msg.result), now, count)
+            self._acks[ack.command] = ack
+            if not ack.accepted:
+                log.info("command %d answered with result %d", ack.command, ack.result)
+            return ack
+        if mtype == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
+            return StatusText(int(msg.severity), text.rstrip("\x00"), now)
+        if mtype in ("SYSTEM_TIME", "ATTITUDE_TARGET"):
+            self._vehicle_time(msg.time_boot_ms)
+        return None
+
+    def _status(self, base_mode: int, custom_mode: int, system_status: int, autopilot: int,
+                hb_wall: float) -> VehicleStatus:
+        name = px4_mode_name(custom_mode) if autopilot == MAV_AUTOPILOT_PX4 else f"CUSTOM({custom_mode})"
+        return VehicleStatus(
+            armed=bool(base_mode & MAV_MODE_FLAG_SAFETY_ARMED),
+            custom_mode=int(custom_mode),
+            mode_name=name,
+            landed_state=self._landed_state,
+            system_status=int(system_status),
+            last_heartbeat_wall=hb_wall,
+            base_mode=int(base_mode),
+            autopilot=int(autopilot),
+        )
+
+    def _vehicle_time(self, time_boot_ms: int) -> float:
+        t = time_boot_ms / 1000.0
+        self.vehicle_time_s = t
+        return t
+
+    # ---- acks -------------------------------------------------------------------------------------------------
+    def last_ack(self, command: int) -> int | None:
+        """MAV_RESULT of the latest COMMAND_ACK for ``command`` (None if none arrived yet)."""
+        ack = self._acks.get(command)
+        return None if ack is None else ack.result
+
+    def ack(self, command: int) -> CommandAck | None:
+        """The latest ack with its arrival time and count (tell a fresh ack from an old one)."""
+        return self._acks.get(command)
+
+    def commands_sent(self, command: int) -> int:
+        return self._sent_counts.get(command, 0)
+
+    # ---- sending ----------------------------------------------------------------------------------------------
+    def _sendto(self, buf: bytes) -> None:
+        if self._peer is None:
+            self.counters.tx_no_peer += 1
+            raise _NoPeer()
+        try:
+            self._sock.sendto(buf, self._peer)
+        except OSError as exc:
+            self.counters.tx_errors += 1
+            log.debug("MAVLink send failed: %s", exc)
+            raise _NoPeer() from None
+        self.counters.tx_frames += 1
+
+    def _send(self, msg: object) -> bool:
+        if self._closed:
+            return False
+        try:
+            self._mav.send(msg)
+        except _NoPeer:
+            return False
+        return True
+
+    def send_heartbeat(self) -> bool:
+        """The companion's HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER); call at 1 Hz. False if not on the wire."""
+        return self._send(self._mav.heartbeat_encode(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0,
+                                                     MAV_STATE_ACTIVE))
+
+    def command_long(self, command: int, *params: float, confirmation: int = 0) -> bool:
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        if len(p) != 7:
+            raise ValueError("COMMAND_LONG takes at most 7 parameters")
+        self._sent_counts[command] = self._sent_counts.get(command, 0) + 1
+        return self._send(self._mav.command_long_encode(self.target_system, AUTOPILOT_COMPONENT, command,
+                                                        confirmation, *p))
+
+    def request_rates(self, rates_hz: dict[int, float]) -> None:
+        """SET_MESSAGE_INTERVAL per message id; a rate <= 0 disables the stream."""
+        for msg_id, hz in rates_hz.items():
+            hz = float(hz)
+            if not math.isfinite(hz):
+                raise ValueError(f"request_rates: rate for message {msg_id} is not finite")
+            interval_us = -1.0 if hz <= 0 else 1e6 / hz
+            self.command_long(MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), interval_us)
+
+    def request_message(self, msg_id: int) -> bool:
+        return self.command_long(MAV_CMD_REQUEST_MESSAGE, float(msg_id))
+
+    def _base_mode(self) -> float:
+        armed = self.status is not None and self.status.armed
+        return float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if armed else 0))
+
+    def arm(self, force: bool = False) -> bool:
+        return self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, ARM_FORCE_MAGIC if force else 0.0)
+
+    def disarm(self, force: bool = False) -> bool:
+        return self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 0.0, ARM_FORCE_MAGIC if force else 0.0)
+
+    def set_offboard(self) -> bool:
+        """DO_SET_MODE OFFBOARD. PX4 accepts it only while setpoints are streaming: send some first."""
+        return self.command_long(MAV_CMD_DO_SET_MODE, self._base_mode(), float(PX4_MAIN_OFFBOARD), 0.0)
+
+    def set_hold(self) -> bool:
+        """DO_SET_MODE AUTO.LOITER (Hold), as MAVSDK's offboard.stop asks for it."""
+        return self.command_long(MAV_CMD_DO_SET_MODE, self._base_mode(), float(PX4_MAIN_AUTO), float(PX4_AUTO_LOITER))
+
+    def land(self) -> bool:
+        return self.command_long(MAV_CMD_NAV_LAND)
+
+    def send_attitude_target(self, q_enu_flu: np.ndarray, thrust_norm: float, time_boot_ms: int) -> bool:
+        """SET_ATTITUDE_TARGET (type_mask 7: attitude + thrust) converted to NED/FRD.
+
+        Raises ValueError on a non-finite or non-unit quaternion, a non-finite thrust or one outside [0, 1], or a
+        time outside uint32: nothing invalid is sent. Returns False if there is no peer to send to yet.
+        """
+        q = np.asarray(q_enu_flu, dtype=float)
+        if q.shape != (4,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"send_attitude_target: quaternion must be 4 finite numbers (got {q})")
+        norm = float(np.linalg.norm(q))
+        if abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE:
+            raise ValueError(f"send_attitude_target: quaternion is not unit length (norm {norm:.6f})")
+        thrust = float(thrust_norm)
+        if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+            raise ValueError(f"send_attitude_target: normalised thrust must be in [0, 1] (got {thrust})")
+        t_ms = int(time_boot_ms)
+        if not 0 <= t_ms <= 0xFFFFFFFF:
+            raise ValueError(f"send_attitude_target: time_boot_ms out of uint32 range ({t_ms})")
+        q_ned = quat_enu_flu_to_ned_frd(q / norm)
+        msg = self._mav.set_attitude_target_encode(t_ms, self.target_system, AUTOPILOT_COMPONENT,
+                                                   ATTITUDE_TARGET_TYPE_MASK, [float(x) for x in q_ned],
+                                                   0.0, 0.0, 0.0, thrust)
+        return self._send(msg)
+
+
+class _NoPeer(Exception):
+    """Internal: the frame could not go on the wire (no peer yet, or the socket refused it)."""

@@ -1,0 +1,413 @@
+"""The vehicle link against a small real pymavlink autopilot peer over real UDP on loopback.
+
+The peer below is not a mock of VehicleLink: it is a separate MAVLink 2 endpoint (its own socket and pymavlink
+codec) that behaves as PROTOCOL.md says PX4 does for the parts under test: HEARTBEAT with PX4 custom_mode,
+LOCAL_POSITION_NED / ATTITUDE_QUATERNION, COMMAND_ACK for every COMMAND_LONG, OFFBOARD accepted only while
+setpoints are streaming.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from offboard.frames import attitude_from_tilt, euler_zyx_from_quat, quat_enu_flu_to_ned_frd
+from offboard.vehicle_link import (
+    Attitude,
+    CommandAck,
+    LinkEvent,
+    LocalPosition,
+    StatusText,
+    VehicleLink,
+    VehicleStatus,
+    parse_connection,
+    px4_mode_name,
+)
+
+OFFBOARD = 0x60000
+HOLD = 0x03040000
+POSCTL = 0x30000
+
+
+class _Sink:
+    def __init__(self, sock: socket.socket, dest: tuple[str, int]) -> None:
+        self.sock, self.dest = sock, dest
+
+    def write(self, buf: bytes) -> None:
+        self.sock.sendto(bytes(buf), self.dest)
+
+
+class MiniAutopilot:
+    """A PX4-flavoured MAVLink 2 peer on its own UDP socket (sysid 1, compid 1)."""
+
+    def __init__(self, link_port: int, sysid: int = 1, signing_secret: bytes | None = None) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.dest = ("127.0.0.1", link_port)
+        self.mav = mavlink2.MAVLink(_Sink(self.sock, self.dest), srcSystem=sysid, srcComponent=1)
+        self.mav.robust_parsing = True
+        self.parser = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+        self.parser.robust_parsing = True
+        if signing_secret is not None:
+            for m in (self.mav, self.parser):
+                m.signing.secret_key = signing_secret
+                m.signing.sign_outgoing = True
+                m.signing.timestamp = int((time.time() - 1420070400) * 100_000)
+        self.custom_mode = POSCTL
+        self.armed = False
+        self.received: list = []
+        self.last_setpoint_wall = -math.inf
+        self.mode_requests = 0
+
+    @property
+    def port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def heartbeat(self) -> None:
+        base = 1 | (128 if self.armed else 0)
+        self.mav.send(self.mav.heartbeat_encode(2, 12, base, self.custom_mode, 4 if self.armed else 3))
+
+    def pump(self) -> None:
+        """Read what the companion sent and answer commands like PX4."""
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except BlockingIOError:
+                return
+            for msg in self.parser.parse_buffer(data) or []:
+                self.received.append(msg)
+                if msg.get_type() == "SET_ATTITUDE_TARGET" and not msg.type_mask & 64:
+                    self.last_setpoint_wall = time.monotonic()
+                if msg.get_type() == "COMMAND_LONG":
+                    self.mav.send(self.mav.command_ack_encode(msg.command, self._answer(msg), 0, 0,
+                                                              msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _answer(self, msg) -> int:
+        if msg.command == 400:
+            self.armed = msg.param1 == 1.0
+            return 0
+        if msg.command == 176:
+            self.mode_requests += 1
+            if not int(msg.param1) & 1:
+                return 2
+            if msg.param2 == 6:
+                if time.monotonic() - self.last_setpoint_wall > 1.0:  # COM_OF_LOSS_T recency rule
+                    return 1
+                self.custom_mode = OFFBOARD
+                return 0
+            if msg.param2 == 4 and msg.param3 == 3:
+                self.custom_mode = HOLD
+                return 0
+            return 3
+        if msg.command == 511:
+            return 0
+        return 3
+
+    def of_type(self, mtype: str) -> list:
+        return [m for m in self.received if m.get_type() == mtype]
+
+
+@pytest.fixture
+def link():
+    lk = VehicleLink("udpin:127.0.0.1:0", source_system=245, source_component=191, target_system=1,
+                     link_timeout_s=0.6)
+    yield lk
+    lk.close()
+
+
+@pytest.fixture
+def autopilot(link):
+    ap = MiniAutopilot(link.local_address[1])
+    yield ap
+    ap.close()
+
+
+def until(cond, link: VehicleLink, ap: MiniAutopilot | None = None, timeout: float = 2.0, heartbeat: bool = True):
+    """Run both ends until cond(items) is true; returns everything the link decoded meanwhile."""
+    items: list = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if ap is not None:
+            if heartbeat:
+                ap.heartbeat()
+            ap.pump()
+        items.extend(link.poll())
+        if cond(items):
+            return items
+        time.sleep(0.005)
+    raise AssertionError(f"condition not met within {timeout} s; got {[type(i).__name__ for i in items]}")
+
+
+def connect(link, ap):
+    until(lambda items: link.connected, link, ap)
+
+
+def test_constructor_only_binds_and_nothing_is_connected(link):
+    assert not link.connected and link.status is None and link.vehicle_time_s is None
+    assert link.poll() == []
+    assert link.send_heartbeat() is False  # udpin: no peer until the autopilot speaks
+    assert link.counters.tx_no_peer == 1
+
+
+def test_unsupported_connection_strings_are_rejected():
+    assert parse_connection("udpin:127.0.0.1:14540") == ("udpin", "127.0.0.1", 14540)
+    assert parse_connection("udpout:127.0.0.1:14580") == ("udpout", "127.0.0.1", 14580)
+    for bad in ("tcp:127.0.0.1:5760", "udpin:127.0.0.1", "udpin:127.0.0.1:port", "udpin:1.2.3.4:70000"):
+        with pytest.raises(ValueError):
+            parse_connection(bad)
+
+
+def test_px4_mode_decoding():
+    assert px4_mode_name(OFFBOARD) == "OFFBOARD"
+    assert px4_mode_name(HOLD) == "AUTO.LOITER"
+    assert px4_mode_name(0x06040000) == "AUTO.LAND"
+    assert px4_mode_name(POSCTL) == "POSCTL"
+    assert px4_mode_name(0x00FF0000).startswith("UNKNOWN")
+
+
+def test_heartbeat_tracking_and_mode_decoding(link, autopilot):
+    items = until(lambda items: any(isinstance(i, VehicleStatus) for i in items), link, autopilot)
+    assert link.connected
+    assert any(isinstance(i, LinkEvent) and i.connected for i in items)
+    assert link.status.mode_name == "POSCTL" and not link.status.armed and link.status.system_status == 3
+    autopilot.armed, autopilot.custom_mode = True, HOLD
+    until(lambda items: link.status.hold and link.status.armed, link, autopilot)
+    assert link.status.custom_mode == HOLD and link.status.system_status == 4
+    assert link.peer_address == ("127.0.0.1", autopilot.port)
+
+
+def test_companion_heartbeat_goes_out_as_onboard_controller(link, autopilot):
+    connect(link, autopilot)
+    assert link.send_heartbeat()
+    until(lambda _: autopilot.pump() or autopilot.of_type("HEARTBEAT"), link, autopilot)
+    hb = autopilot.of_type("HEARTBEAT")[0]
+    assert hb.type == 18 and hb.get_srcSystem() == 245 and hb.get_srcComponent() == 191
+
+
+def test_telemetry_is_decoded_into_enu_flu_with_the_vehicle_clock(link, autopilot):
+    connect(link, autopilot)
+    q_enu = attitude_from_tilt(0.1, -0.2, 0.3)
+    q_ned = quat_enu_flu_to_ned_frd(q_enu)
+    autopilot.mav.send(autopilot.mav.local_position_ned_encode(12345, 1.0, 2.0, -3.0, 0.1, 0.2, -0.3))
+    autopilot.mav.send(autopilot.mav.attitude_quaternion_encode(12350, *q_ned, 0.01, 0.02, 0.03))
+    items = until(lambda items: any(isinstance(i, Attitude) for i in items), link, autopilot)
+    pos = next(i for i in items if isinstance(i, LocalPosition))
+    att = next(i for i in items if isinstance(i, Attitude))
+    assert pos.time_boot_s == pytest.approx(12.345)
+    np.testing.assert_allclose(pos.position_enu, [2.0, 1.0, 3.0])  # NED z -3 = 3 m up
+    np.testing.assert_allclose(pos.velocity_enu, [0.2, 0.1, 0.3], atol=1e-6)
+    np.testing.assert_allclose(att.quaternion_enu_flu, q_enu, atol=1e-6)
+    np.testing.assert_allclose(att.body_rates_flu, [0.01, -0.02, -0.03], atol=1e-7)
+    assert link.vehicle_time_s == pytest.approx(12.350)
+
+
+def test_arm_and_offboard_with_acks_and_refusal_until_setpoints_stream(link, autopilot):
+    connect(link, autopilot)
+    assert link.last_ack(400) is None
+    link.arm()
+    until(lambda items: link.last_ack(400) is not None, link, autopilot)
+    assert link.last_ack(400) == 0
+    until(lambda items: link.status.armed, link, autopilot)
+    # OFFBOARD before any setpoint: PX4 says TEMPORARILY_REJECTED
+    link.set_offboard()
+    until(lambda items: link.last_ack(176) is not None, link, autopilot)
+    assert link.last_ack(176) == 1 and link.ack(176).count == 1
+    # stream a setpoint, ask again: accepted, and the heartbeat reports OFFBOARD
+    link.send_attitude_target(attitude_from_tilt(0.0, 0.0, 0.0), 0.5, 1000)
+    until(lambda items: autopilot.last_setpoint_wall > 0, link, autopilot)
+    link.set_offboard()
+    items = until(lambda items: link.ack(176).count == 2, link, autopilot)
+    assert link.last_ack(176) == 0
+    assert any(isinstance(i, CommandAck) and i.command == 176 and i.accepted for i in items)
+    until(lambda items: link.status.offboard, link, autopilot)
+    cmd = [m for m in autopilot.of_type("COMMAND_LONG") if m.command == 176][-1]
+    assert int(cmd.param1) & 1 and int(cmd.param1) & 128 and cmd.param2 == 6  # custom mode, armed, OFFBOARD
+    assert cmd.target_system == 1 and cmd.target_component == 1
+    link.set_hold()
+    until(lambda items: link.status.hold, link, autopilot)
+    assert link.commands_sent(176) == 3
+
+
+def test_set_attitude_target_content_is_ned_frd(link, autopilot):
+    connect(link, autopilot)
+    q_enu = attitude_from_tilt(0.0, 0.2, 0.0)  # pitch to accelerate east while facing east
+    assert link.send_attitude_target(q_enu, 0.55, 4321)
+    until(lambda _: autopilot.of_type("SET_ATTITUDE_TARGET"), link, autopilot)
+    sp = autopilot.of_type("SET_ATTITUDE_TARGET")[0]
+    assert sp.type_mask == 7 and sp.target_system == 1 and sp.target_component == 1
+    assert sp.time_boot_ms == 4321
+    assert sp.thrust == pytest.approx(0.55)
+    roll, pitch, yaw = euler_zyx_from_quat(np.array(sp.q))
+    assert roll == pytest.approx(0.0, abs=1e-6)
+    assert pitch == pytest.approx(-0.2, abs=1e-6)  # nose down in FRD
+    assert yaw == pytest.approx(math.pi / 2, abs=1e-6)  # facing east = NED yaw +90 deg
+    assert (sp.body_roll_rate, sp.body_pitch_rate, sp.body_yaw_rate) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "q, thrust",
+    [
+        ([np.nan, 0.0, 0.0, 1.0], 0.5),
+        ([1.0, 0.0, 0.0, np.inf], 0.5),
+        ([1.0, 0.1, 0.0, 0.0], 0.5),
+        ([1.0, 0.0, 0.0], 0.5),
+        ([1.0, 0.0, 0.0, 0.0], float("nan")),
+        ([1.0, 0.0, 0.0, 0.0], 1.2),
+        ([1.0, 0.0, 0.0, 0.0], -0.1),
+    ],
+)
+def test_send_attitude_target_refuses_invalid_setpoints(link, autopilot, q, thrust):
+    connect(link, autopilot)
+    sent = link.counters.tx_frames
+    with pytest.raises(ValueError):
+        link.send_attitude_target(np.array(q), thrust, 100)
+    assert link.counters.tx_frames == sent
+    time.sleep(0.02)
+    autopilot.pump()
+    assert not autopilot.of_type("SET_ATTITUDE_TARGET")
+
+
+def test_request_rates_sends_set_message_interval(link, autopilot):
+    connect(link, autopilot)
+    link.request_rates({32: 50.0, 31: 25.0, 245: 0.0})
+    until(lambda _: len([m for m in autopilot.of_type("COMMAND_LONG") if m.command == 511]) == 3, link, autopilot)
+    got = {int(m.param1): m.param2 for m in autopilot.of_type("COMMAND_LONG") if m.command == 511}
+    assert got == {32: pytest.approx(20000.0), 31: pytest.approx(40000.0), 245: -1.0}
+
+
+def test_nan_telemetry_is_dropped_and_counted(link, autopilot):
+    connect(link, autopilot)
+    autopilot.mav.send(autopilot.mav.local_position_ned_encode(100, float("nan"), 0.0, 0.0, 0.0, 0.0, 0.0))
+    autopilot.mav.send(autopilot.mav.local_position_ned_encode(110, 0.0, 0.0, 0.0, float("inf"), 0.0, 0.0))
+    autopilot.mav.send(autopilot.mav.attitude_quaternion_encode(120, float("nan"), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    autopilot.mav.send(autopilot.mav.attitude_encode(125, 0.0, float("nan"), 0.0, 0.0, 0.0, 0.0))
+    autopilot.mav.send(autopilot.mav.attitude_quaternion_encode(130, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    autopilot.mav.send(autopilot.mav.local_position_ned_encode(140, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    items = until(lambda items: any(isinstance(i, LocalPosition) for i in items), link, autopilot)
+    positions = [i for i in items if isinstance(i, LocalPosition)]
+    assert len(positions) == 1 and positions[0].time_boot_s == pytest.approx(0.14)
+    assert not any(isinstance(i, Attitude) for i in items)
+    assert link.counters.rx_dropped_nan == 4
+    assert link.counters.rx_dropped_bad == 1  # the non-unit quaternion
+
+
+def test_junk_datagrams_are_survived_and_counted(link, autopilot):
+    connect(link, autopilot)
+    good = autopilot.mav.local_position_ned_encode(500, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0).pack(autopilot.mav)
+    corrupted = bytearray(good)
+    corrupted[12] ^= 0xFF  # payload byte: CRC fails
+    junk_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for payload in (b"\x00\x01garbage", b"\xfd", bytes(corrupted), good[:10], b"\xfe" * 300, bytes(range(256))):
+            autopilot.sock.sendto(payload, autopilot.dest)
+            junk_sock.sendto(payload, autopilot.dest)  # junk from another port, too
+        # a valid frame from another port must not steal the latched peer
+        junk_sock.sendto(good, autopilot.dest)
+        autopilot.mav.send(autopilot.mav.local_position_ned_encode(600, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0))
+        items = until(lambda items: any(isinstance(i, LocalPosition) for i in items), link, autopilot)
+    finally:
+        junk_sock.close()
+    positions = [i for i in items if isinstance(i, LocalPosition)]
+    assert [p.time_boot_s for p in positions] == [pytest.approx(0.6)]
+    c = link.counters
+    assert c.rx_junk >= 6 and c.rx_truncated >= 2 and c.rx_other_address == 1
+    assert link.peer_address == ("127.0.0.1", autopilot.port)
+    assert link.connected
+
+
+def test_frames_from_other_systems_are_ignored(link, autopilot):
+    connect(link, autopilot)
+    other = MiniAutopilot(link.local_address[1], sysid=7)
+    try:
+        other.mav.send(other.mav.local_position_ned_encode(700, 9.0, 9.0, 9.0, 0.0, 0.0, 0.0))
+        other.custom_mode = OFFBOARD
+        other.heartbeat()
+        time.sleep(0.05)
+        items = link.poll()
+    finally:
+        other.close()
+    assert not any(isinstance(i, (LocalPosition, VehicleStatus)) for i in items)
+    assert link.counters.rx_other_source == 2 and link.status.mode_name == "POSCTL"
+
+
+def test_statustext_is_decoded(link, autopilot):
+    connect(link, autopilot)
+    autopilot.mav.send(autopilot.mav.statustext_encode(6, b"docking: captured"))
+    items = until(lambda items: any(isinstance(i, StatusText) for i in items), link, autopilot)
+    st = next(i for i in items if isinstance(i, StatusText))
+    assert st.text == "docking: captured" and st.severity == 6
+
+
+def test_link_loss_is_noticed_and_reconnect_too(link, autopilot):
+    connect(link, autopilot)
+    lost_at = time.monotonic()
+    items = until(lambda items: any(isinstance(i, LinkEvent) and not i.connected for i in items), link, autopilot,
+                  heartbeat=False)
+    assert time.monotonic() - lost_at == pytest.approx(link.link_timeout_s, abs=0.2)
+    assert not link.connected and link.counters.link_losses == 1
+    until(lambda items: any(isinstance(i, LinkEvent) and i.connected for i in items), link, autopilot)
+    assert link.connected
+
+
+def test_udpout_link_talks_to_a_bound_autopilot():
+    ap_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ap_sock.bind(("127.0.0.1", 0))
+    ap_sock.setblocking(False)
+    port = ap_sock.getsockname()[1]
+    ap_sock.close()
+    lk = VehicleLink(f"udpout:127.0.0.1:{port}", 245, 191, 1)
+    ap = None
+    try:
+        assert lk.send_heartbeat()  # udpout: the peer is known from the start
+        ap = MiniAutopilot(lk.local_address[1])
+        ap.sock.close()
+        ap.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        ap.sock.bind(("127.0.0.1", port))
+        ap.sock.setblocking(False)
+        ap.mav.file = _Sink(ap.sock, lk.local_address)
+        lk.arm()
+        until(lambda items: lk.last_ack(400) == 0, lk, ap)
+        assert lk.connected
+    finally:
+        lk.close()
+        if ap is not None:
+            ap.close()
+
+
+def test_signed_link_drops_unsigned_frames_and_talks_signed():
+    secret_key = "dock-test-passphrase"
+    lk = VehicleLink("udpin:127.0.0.1:0", 245, 191, 1, signing_key=secret_key)
+    import hashlib
+
+    signed = MiniAutopilot(lk.local_address[1], signing_secret=hashlib.sha256(secret_key.encode()).digest())
+    unsigned = MiniAutopilot(lk.local_address[1])
+    try:
+        unsigned.heartbeat()
+        unsigned.mav.send(unsigned.mav.local_position_ned_encode(10, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        time.sleep(0.05)
+        assert lk.poll() == [] and lk.counters.rx_bad_signature == 2 and not lk.connected
+        until(lambda items: lk.connected, lk, signed)
+        lk.arm()
+        until(lambda items: lk.last_ack(400) == 0, lk, signed)
+        assert signed.of_type("COMMAND_LONG")[0].get_signed()
+    finally:
+        lk.close()
+        signed.close()
+        unsigned.close()
+
+
+def test_close_is_idempotent_and_poll_after_close_is_empty():
+    lk = VehicleLink("udpin:127.0.0.1:0", 245, 191, 1)
+    lk.close()
+    lk.close()
+    assert lk.poll() == []
+    assert lk.send_heartbeat() is False
