@@ -124,7 +124,10 @@ class ScpProblem:
         self.model = ReducedModel(cfg.world.gravity, pc.tau_rp, pc.tau_t, pc.dt)
         self.dt = dt = pc.dt
         self.obstacles = np.array([o.center for o in cfg.world.obstacles], float).reshape(-1, 3)
-        self.obstacle_clearance = np.array([max(pc.clearance, o.radius) for o in cfg.world.obstacles], float)
+        # planner.clearance is R_o + r_safe of the paper; never less than an obstacle's own radius. The margin
+        # keeps the straight chord between two knots outside the clearance sphere too (sagitta at ~2.5 m/s).
+        self.obstacle_clearance = np.array([max(pc.clearance, o.radius) + pc.obstacle_margin
+                                            for o in cfg.world.obstacles], float)
         n_obs = self.obstacles.shape[0]
         self.distance = ChaserTargetDistance(cfg.vehicles.chaser.arm_length_m, cfg.vehicles.target.arm_length_m,
                                              pc.collision_activation_margin)

@@ -1,0 +1,168 @@
+"""The planner the companion loop calls: (chaser estimate, target prediction, phase) -> Plan.
+
+Phases and the cone switch (the paper's standoff -> approach structure):
+  * STANDOFF and HOLD track the standoff point, ``standoff_height`` above the chaser's docking point along the
+    docking axis (``-axis``), cone off. HOLD is the companion's abort state; the planner treats it like STANDOFF.
+  * APPROACH starts with the same standoff logic and switches the cone on by itself (the paper's "activated when
+    the relative lateral distance falls below a threshold") once the chaser is laterally within
+    ``cone_lateral_threshold`` of the docking axis, above the target, and ``cone_activation_margin_deg`` inside
+    the cone. Then it tracks the docking point with the cone SOC on the last ``cone_knots`` knots. The switch
+    latches (hysteresis) until the lateral distance exceeds twice the threshold or the chaser drops below the
+    docking point; ``Plan.cone_active`` reports it.
+
+Failure handling: a subproblem that is not Solved/AlmostSolved never becomes a command. If no subproblem of a
+replan solved, the last good plan shifted to the current time replaces it (while at least half of it remains),
+otherwise a brake-and-hover command sequence does; ``Plan.fallback`` says which and ``fallback_count`` counts.
+Every command is clipped to the actuator limits and checked finite.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from offboard.config import OffboardConfig
+from offboard.model import P as PS, V as VS, W as WS
+from offboard.plan_types import ChaserEstimate, FallbackKind, Phase, Plan, PlannerInputError, TargetPrediction
+from offboard.scp import ScpProblem, ScpReference, ScpResult
+
+log = logging.getLogger(__name__)
+
+# Beyond these magnitudes the numbers are not a vehicle state but a broken estimator; refusing them keeps the
+# solver's arithmetic meaningful (positions of 1e6 m would swamp every tolerance).
+MAX_ABS_POSITION = 1.0e5
+MAX_ABS_RATE = 1.0e3
+
+__all__ = ["Planner", "PlannerInputError", "ChaserEstimate", "TargetPrediction", "Phase", "Plan", "FallbackKind"]
+
+
+class Planner:
+    def __init__(self, cfg: OffboardConfig) -> None:
+        self.cfg = cfg
+        pc = cfg.planner
+        self.N = pc.horizon
+        self.dt = pc.dt
+        self.scp = ScpProblem(cfg)  # builds the SOCP pattern and the Clarabel solver once
+        self.model = self.scp.model
+        self.fallback_count = 0
+        self.yaw = math.radians(cfg.scenario.yaw_deg)
+        self.offset = np.asarray(cfg.docking.target_interface, float) - np.asarray(cfg.docking.chaser_interface, float)
+        self.axis = self.scp.axis
+        self.cone_rad = math.radians(cfg.docking.cone_half_angle_deg)
+        self._cone_latched = False
+        self._last_good: Plan | None = None
+        self.last_result: ScpResult | None = None
+
+    # ------------------------------------------------------------------ inputs
+    def _validate(self, chaser: ChaserEstimate, target: TargetPrediction, phase: Phase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not isinstance(phase, Phase):
+            raise PlannerInputError(f"phase: expected a Phase, got {phase!r}")
+        x0 = chaser.as_state()
+        pos, vel = target.validated(self.N)
+        if abs(target.dt - self.dt) > 1e-9:
+            raise PlannerInputError(f"target.dt: prediction step {target.dt} differs from planner.dt {self.dt}")
+        if np.max(np.abs(x0[PS])) > MAX_ABS_POSITION or np.max(np.abs(pos)) > MAX_ABS_POSITION:
+            raise PlannerInputError(f"position beyond {MAX_ABS_POSITION:g} m: not a plausible estimate")
+        if np.max(np.abs(x0[3:])) > MAX_ABS_RATE or np.max(np.abs(vel)) > MAX_ABS_RATE:
+            raise PlannerInputError(f"velocity/attitude/thrust/w beyond {MAX_ABS_RATE:g}: not a plausible estimate")
+        return x0, pos, vel
+
+    # ------------------------------------------------------------------ references and the cone switch
+    def geometry(self, p: np.ndarray, target_pos: np.ndarray) -> tuple[float, float]:
+        """(lateral distance from the docking axis, height above the docking point along -axis) of the chaser."""
+        e = p - (target_pos + self.offset)
+        along = -float(e @ self.axis)
+        lateral = float(np.linalg.norm(e + along * self.axis))
+        return lateral, along
+
+    def _cone_switch(self, x0: np.ndarray, pos: np.ndarray, phase: Phase) -> bool:
+        if phase is not Phase.APPROACH:
+            self._cone_latched = False
+            return False
+        pc = self.cfg.planner
+        lateral, along = self.geometry(x0[PS], pos[0])
+        if self._cone_latched:
+            if lateral > 2.0 * pc.cone_lateral_threshold or along < -0.05:
+                self._cone_latched = False
+        else:
+            limit = self.cone_rad - math.radians(pc.cone_activation_margin_deg)
+            if lateral <= pc.cone_lateral_threshold and along > 0.0 and math.atan2(lateral, along) <= limit:
+                self._cone_latched = True
+        return self._cone_latched
+
+    def reference(self, x0: np.ndarray, pos: np.ndarray, vel: np.ndarray, phase: Phase) -> ScpReference:
+        dock = pos + self.offset
+        cone = self._cone_switch(x0, pos, phase)
+        target_ref = dock if cone else dock - self.cfg.planner.standoff_height * self.axis
+        return ScpReference(position=target_ref, velocity=vel, target=pos, cone_apex=dock, cone_active=cone)
+
+    # ------------------------------------------------------------------ warm start and fallbacks
+    def _shifted_last(self, t0: float) -> np.ndarray | None:
+        last = self._last_good
+        if last is None:
+            return None
+        k = int(round((t0 - last.t0) / self.dt))
+        if k < 0 or k > self.N // 2:
+            return None
+        tail = last.inputs[k:]
+        return np.concatenate([tail, np.repeat(tail[-1:], k, axis=0)]) if k else tail.copy()
+
+    def brake_command(self, x: np.ndarray) -> np.ndarray:
+        """Roll/pitch/thrust that null the velocity against the estimated disturbance, within the limits."""
+        pc = self.cfg.planner
+        acc = -self.cfg.planner.brake_gain * x[VS] - x[WS] + np.array([0.0, 0.0, self.cfg.world.gravity])
+        acc[2] = max(acc[2], pc.thrust_min)
+        horiz = math.hypot(acc[0], acc[1])
+        max_h = acc[2] * math.tan(math.radians(pc.max_tilt_deg))
+        if horiz > max_h:
+            acc[:2] *= max_h / horiz
+        d = acc / np.linalg.norm(acc)
+        u = np.array([math.atan2(-d[1], d[2]), math.asin(float(np.clip(d[0], -1.0, 1.0))), np.linalg.norm(acc)])
+        return np.clip(u, self.scp.u_min, self.scp.u_max)
+
+    def _brake_plan_inputs(self, x0: np.ndarray) -> np.ndarray:
+        U = np.empty((self.N, 3))
+        x = x0.copy()
+        for k in range(self.N):  # fallback path only: closed-loop brake along the model rollout
+            U[k] = self.brake_command(x)
+            x = self.model.step(x, U[k])
+        return U
+
+    # ------------------------------------------------------------------ the call
+    def plan(self, chaser: ChaserEstimate, target: TargetPrediction, phase: Phase) -> Plan:
+        x0, pos, vel = self._validate(chaser, target, phase)
+        ref = self.reference(x0, pos, vel, phase)
+        u_init = self._shifted_last(target.t0)
+        if u_init is None:
+            u_init = np.tile(self.scp.u_hover, (self.N, 1))
+        res = self.scp.solve(x0, u_init, ref, self.yaw)
+        self.last_result = res
+        times = tuple(t.total_s for t in res.timings)
+        inputs = np.clip(res.inputs, self.scp.u_min, self.scp.u_max)
+        if res.ok and np.all(np.isfinite(inputs)) and np.all(np.isfinite(res.states)):
+            plan = Plan(t0=target.t0, dt=self.dt, inputs=inputs, states=res.states, phase=phase, status=res.status,
+                        iterations=res.iterations, virtual_control_norm=res.virtual_control_norm,
+                        cone_slack=res.cone_slack, solve_times_s=times, fallback=FallbackKind.NONE,
+                        cone_active=ref.cone_active)
+            self._last_good = plan
+            return plan
+        return self._fallback(x0, target.t0, phase, res, times, ref.cone_active)
+
+    def _fallback(self, x0: np.ndarray, t0: float, phase: Phase, res: ScpResult, times: tuple[float, ...],
+                  cone: bool) -> Plan:
+        self.fallback_count += 1
+        shifted = self._shifted_last(t0)
+        if shifted is not None:
+            kind, inputs = FallbackKind.SHIFTED_PREVIOUS, shifted
+        else:
+            kind, inputs = FallbackKind.BRAKE_HOVER, self._brake_plan_inputs(x0)
+        inputs = np.clip(inputs, self.scp.u_min, self.scp.u_max)
+        if not np.all(np.isfinite(inputs)):  # cannot happen with finite x0; belt and braces for flight code
+            kind, inputs = FallbackKind.BRAKE_HOVER, np.tile(self.scp.u_hover, (self.N, 1))
+        log.warning("planner fallback %s: subproblem status %s (fallback #%d)", kind.value, res.status,
+                    self.fallback_count)
+        return Plan(t0=t0, dt=self.dt, inputs=inputs, states=self.model.rollout(x0, inputs), phase=phase,
+                    status=res.status, iterations=res.iterations, virtual_control_norm=0.0,
+                    cone_slack=0.0, solve_times_s=times, fallback=kind, cone_active=cone)

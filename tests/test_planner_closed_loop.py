@@ -1,0 +1,56 @@
+"""Receding-horizon closed loop on the nonlinear reduced model: the paper's Table I scenarios."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from offboard.config import load_offboard_config
+from reduced_loop import run_reduced_loop
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
+
+
+def check_docking(res, deadline_s: float, clearance: float) -> None:
+    assert res.docked, res
+    assert res.dock_time_s <= deadline_s, res
+    assert res.min_obstacle_distance >= clearance, res
+    assert res.cone_active_since_s is not None and res.cone_active_since_s < res.dock_time_s
+    assert res.max_cone_violation_deg <= 0.5, res
+    assert res.final_position_error <= 0.21 and res.final_velocity_error <= 0.15
+    assert res.commands_in_limits and res.fallbacks == 0
+
+
+def test_static_target_docks_within_8_s_around_the_obstacle_inside_the_cone():
+    cfg = load_offboard_config(CONFIG)
+    res = run_reduced_loop(cfg, duration_s=8.0)
+    check_docking(res, 8.0, cfg.planner.clearance)
+
+
+def test_constant_velocity_target_docks_within_12_s():
+    cfg = load_offboard_config(CONFIG, {"scenario": {"target_motion": "constant_velocity"}})
+    res = run_reduced_loop(cfg, target_velocity=np.array(cfg.scenario.target_velocity), duration_s=12.0)
+    check_docking(res, 12.0, cfg.planner.clearance)
+
+
+def test_ten_degree_cone_still_docks():
+    cfg = load_offboard_config(CONFIG, {"docking": {"cone_half_angle_deg": 10.0}})
+    res = run_reduced_loop(cfg, duration_s=12.0)
+    check_docking(res, 12.0, cfg.planner.clearance)
+
+
+@pytest.mark.parametrize("w", [[0.4, -0.3, 0.2], [-0.5, 0.5, -0.3]])
+def test_known_disturbance_acceleration_is_compensated(w):
+    cfg = load_offboard_config(CONFIG)
+    res = run_reduced_loop(cfg, duration_s=10.0, disturbance=np.array(w))
+    check_docking(res, 10.0, cfg.planner.clearance)
+
+
+def test_standoff_phase_holds_above_the_target_without_docking():
+    from offboard.plan_types import Phase
+
+    cfg = load_offboard_config(CONFIG)
+    res = run_reduced_loop(cfg, duration_s=6.0, phase=Phase.STANDOFF)
+    assert not res.docked and res.cone_active_since_s is None
+    # ends near the standoff point: docking point + standoff height above it
+    assert res.final_position_error == pytest.approx(cfg.planner.standoff_height, abs=0.1)
