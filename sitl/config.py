@@ -147,10 +147,13 @@ class SitlParams(_Strict):
     com_disarm_prflt: float = Field(gt=0)
     bind_address: str = Field(min_length=1)
     truth_log_rate_hz: float = Field(default=100.0, gt=0, le=1000)
-    target_wind_coupling: float = Field(default=1.0, ge=0)   # scale of the drag drift of the kinematic target
+    # per-axis (ENU) scale of the drag drift of the kinematic target: 1 = drifts like a passive body in the wind
+    target_wind_coupling: NonNegVec3 = [1.0, 1.0, 1.0]
     airframe: AirframeConfig = Field(default_factory=AirframeConfig)
     attitude: AttitudeGains = Field(default_factory=AttitudeGains)
     position: PositionGains = Field(default_factory=PositionGains)
+    # ports, remotes and stream rates of the MAVLink side: validated by sitl.runtime_config.SitlWireConfig
+    wire: dict[str, Any] = Field(default_factory=dict)
 
 
 class SitlConfig(_Strict):

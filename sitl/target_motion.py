@@ -2,8 +2,9 @@
 random-acceleration disturbance and the drift the wind gives a body through the same linear drag.
 
 Velocity = nominal velocity + deviation u, with du = k_w k (w - u) dt + std sqrt(dt) N(0, I): the deviation
-relaxes toward the wind velocity with the drag time constant (a passive body drifting with the air), scaled by
-``sitl.target_wind_coupling``; ``scenario.target_disturbance_std`` is the random acceleration in m/s^2 per sqrt(s).
+relaxes toward the wind velocity with the drag time constant (a passive body drifting with the air), scaled per
+ENU axis by ``sitl.target_wind_coupling`` (a scenario can set the vertical one to 0 for a target that holds its
+altitude); ``scenario.target_disturbance_std`` is the random acceleration in m/s^2 per sqrt(s).
 Positions are integrated semi-implicitly, so the reported velocity is exactly the rate at which the body moves.
 New motion models (accelerating, manoeuvring) are additions: implement :class:`TargetMotion` and register it in
 :func:`make_target_motion`.
@@ -62,7 +63,7 @@ class KinematicTarget:
         self._rng = rng
         self._dt = cfg.sitl.physics_dt
         self._std = cfg.scenario.target_disturbance_std * math.sqrt(self._dt)
-        self._k = cfg.wind.drag_per_mass * cfg.sitl.target_wind_coupling
+        self._kx, self._ky, self._kz = (cfg.wind.drag_per_mass * c for c in cfg.sitl.target_wind_coupling)
         self._g = cfg.world.gravity
         self._land_speed = cfg.sitl.position.land_speed
         self._bottom = bottom_clearance     # body origin height above its lowest point when level
@@ -123,10 +124,9 @@ class KinematicTarget:
             self._next += 1
         else:
             nx = ny = nz = 0.0
-        k = self._k
-        ux = self.ux + k * (wx - self.ux) * dt + nx
-        uy = self.uy + k * (wy - self.uy) * dt + ny
-        uz = self.uz + k * (wz - self.uz) * dt + nz
+        ux = self.ux + self._kx * (wx - self.ux) * dt + nx
+        uy = self.uy + self._ky * (wy - self.uy) * dt + ny
+        uz = self.uz + self._kz * (wz - self.uz) * dt + nz
         ax, ay, az = (ux - self.ux) / dt, (uy - self.uy) / dt, (uz - self.uz) / dt
         self.ux, self.uy, self.uz = ux, uy, uz
         self.dpx += ux * dt

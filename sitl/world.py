@@ -319,7 +319,7 @@ class World:
             log.info(text)
         new = self._contacts.update(
             t, self.data, target.position, cap.captured,
-            chaser_ground_ok=fc.mode == LAND or fc.landed or not fc.armed and fc.landed,
+            chaser_ground_ok=fc.mode == LAND or fc.landed,
             target_ground_ok=target.behaviour in ("land", "landed"),
         )
         for col in new:
