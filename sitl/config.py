@@ -125,9 +125,9 @@ class AttitudeGains(_Strict):
 class PositionGains(_Strict):
     """Hold/Land position controller: position P -> velocity PID -> acceleration -> attitude + thrust."""
 
-    pos_p: PosVec3 = [1.5, 1.5, 2.0]
-    vel_p: PosVec3 = [3.0, 3.0, 4.0]
-    vel_i: NonNegVec3 = [0.6, 0.6, 1.0]
+    pos_p: PosVec3 = [2.0, 2.0, 2.5]
+    vel_p: PosVec3 = [4.0, 4.0, 5.0]
+    vel_i: NonNegVec3 = [2.0, 2.0, 2.0]
     vel_i_limit: float = Field(default=2.0, gt=0)      # m/s^2
     max_speed_xy: float = Field(default=2.0, gt=0)
     max_speed_z: float = Field(default=1.0, gt=0)

@@ -150,3 +150,13 @@ def test_bad_commands_are_rejected():
     with pytest.raises(KeyError):
         world.truth("nobody")
     assert world.mode("chaser") == "hold"     # still flying its Hold
+
+
+def test_hold_keeps_a_non_zero_start_heading_in_wind():
+    cfg = load_sitl_config(PAPER, {"scenario": {"yaw_deg": 90.0}, "wind": {"sigma": 0.3}})
+    world = World(cfg, seed=5)
+    world.step(5000)
+    w, x, y, z = world.truth("chaser").quaternion
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    assert yaw == pytest.approx(math.pi / 2, abs=math.radians(1.0))
+    assert np.linalg.norm(world.truth("chaser").position - cfg.scenario.chaser_start) < 0.05
