@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 MAVLinkMessage = mavlink2.MAVLink_message
 MAVLinkFactory = mavlink2.MAVLink
+_Unknown = mavlink2.MAVLink_unknown
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,10 @@ class FrameDecoder:
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 reasons.append(str(getattr(msg, "reason", "bad data")))
+            elif isinstance(msg, _Unknown):
+                # An id outside the dialect: pymavlink cannot check its CRC (no crc_extra), so it is not
+                # evidence of a valid sender and must not latch a remote address.
+                reasons.append(f"unknown message id {msg.get_msgId()}")
             else:
                 good.append(msg)
         if self._datagram_mode and self._mav.buf_len() > 0:
