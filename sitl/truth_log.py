@@ -16,6 +16,7 @@ import numpy as np
 
 PAYLOAD_WIDTH = 8     # command payloads are stored NaN-padded to this many floats
 _PER_VEHICLE = 17     # pos 3, vel 3, acc 3, quat 4, rates 3, thrust 1 (+ landed kept separately)
+_CHUNK = 4096         # samples are stored in preallocated float chunks: ~8x less memory than tuples, long runs
 
 
 def _strings(values: list[str]) -> np.ndarray:
@@ -25,8 +26,10 @@ def _strings(values: list[str]) -> np.ndarray:
 class TruthLog:
     def __init__(self, vehicle_names: tuple[str, ...]) -> None:
         self.vehicle_names = vehicle_names
-        self._rows: list[tuple[float, ...]] = []
-        self._landed: list[tuple[bool, ...]] = []
+        self._width = 4 + _PER_VEHICLE * len(vehicle_names)
+        self._chunks: list[np.ndarray] = []
+        self._landed_chunks: list[np.ndarray] = []
+        self._fill = _CHUNK
         self._commands: list[tuple[float, str, str, tuple[float, ...]]] = []
         self._events: list[tuple[float, str, str]] = []
         self._modes: list[tuple[float, str, str]] = []
@@ -36,8 +39,16 @@ class TruthLog:
 
     def sample(self, row: tuple[float, ...], landed: tuple[bool, ...]) -> None:
         """``row`` = (t, wind xyz, then per vehicle pos, vel, acc, quat, rates, thrust)."""
-        self._rows.append(row)
-        self._landed.append(landed)
+        if self._fill == _CHUNK:
+            self._chunks.append(np.empty((_CHUNK, self._width)))
+            self._landed_chunks.append(np.empty((_CHUNK, len(self.vehicle_names)), dtype=bool))
+            self._fill = 0
+        self._chunks[-1][self._fill] = row
+        self._landed_chunks[-1][self._fill] = landed
+        self._fill += 1
+
+    def __len__(self) -> int:
+        return 0 if not self._chunks else (len(self._chunks) - 1) * _CHUNK + self._fill
 
     def record_command(self, time_s: float, name: str, kind: str, payload: tuple[float, ...]) -> None:
         vals = tuple(float(x) for x in payload)[:PAYLOAD_WIDTH]
@@ -57,9 +68,13 @@ class TruthLog:
 
     def arrays(self) -> dict[str, np.ndarray]:
         n = len(self.vehicle_names)
-        width = 4 + _PER_VEHICLE * n
-        data = np.array(self._rows, dtype=float).reshape(-1, width)
-        landed = np.array(self._landed, dtype=bool).reshape(-1, n)
+        count = len(self)
+        if self._chunks:
+            data = np.concatenate(self._chunks)[:count]
+            landed = np.concatenate(self._landed_chunks)[:count]
+        else:
+            data = np.zeros((0, self._width))
+            landed = np.zeros((0, n), dtype=bool)
         out: dict[str, np.ndarray] = {"t": data[:, 0], "wind": data[:, 1:4]}
         for i, name in enumerate(self.vehicle_names):
             base = 4 + _PER_VEHICLE * i

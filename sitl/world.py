@@ -135,6 +135,7 @@ class World:
         self._events: list[WorldEvent] = []
         for name in self.vehicle_names:
             self.truth_log.record_mode(0.0, name, "hold")
+        self._bad_qacc = 0
         self._sample_truth()
         self._closed = False
 
@@ -352,6 +353,14 @@ class World:
 
     def _sample_truth(self) -> None:
         fc, target, d = self._fc, self.target, self.data
+        bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        if bad != self._bad_qacc:
+            # MuJoCo resets the state when the dynamics blow up; never let that pass silently
+            self._bad_qacc = bad
+            text = f"physics instability: MuJoCo reset the state at t={self.time_s:.3f} s"
+            self._events.append(WorldEvent(self.time_s, "note", text))
+            self.truth_log.record_event(self.time_s, "instability", text)
+            log.error(text)
         w = self.wind
         thrust_c = float(d.actuator_force[:4].sum()) / (fc.mass * fc.amax)
         ta = target.acceleration

@@ -89,3 +89,13 @@ def test_wind_is_clipped_to_max_speed():
         wind.step()
         peak = max(peak, float(np.linalg.norm(wind.velocity)))
     assert peak == pytest.approx(2.5)
+
+
+def test_truth_log_keeps_every_sample_across_storage_chunks():
+    cfg = load_sitl_config(PAPER, {"sitl": {"truth_log_rate_hz": 1000.0}})
+    world = World(cfg, seed=0)
+    world.step(5000)
+    data = world.truth_log.arrays()
+    assert len(data["t"]) == 5001
+    assert np.allclose(np.diff(data["t"]), 0.001)
+    assert np.all(np.isfinite(data["chaser_pos"]))
