@@ -102,10 +102,12 @@ class AirframeConfig(_Strict):
     """Collision primitives of both quadrotors (body FLU), and the rotor constants. Shapes are defined once here
     and exposed by ``sitl.mjcf.vehicle_collision_shapes`` for the planner's signed distance."""
 
-    body_half_extents: PosVec3 = [0.06, 0.06, 0.03]   # central box, m
-    rotor_radius: float = Field(default=0.065, gt=0)   # propeller disc (5 inch props), m
-    rotor_half_height: float = Field(default=0.01, gt=0)
-    rotor_height: float = Field(default=0.03)          # rotor plane above the centre of mass, m
+    # Sizes scale with each vehicle's ``arm_length_m``; the same layout as offboard/collision.py's copy.
+    body_half_xy_per_arm: float = Field(default=0.45, gt=0)     # central box half width / arm length
+    body_half_z: float = Field(default=0.025, gt=0)             # central box half height, m
+    rotor_radius_per_arm: float = Field(default=0.38, gt=0)     # rotor disc radius / arm length
+    rotor_half_height: float = Field(default=0.005, gt=0)
+    rotor_height: float = Field(default=0.02)                   # rotor plane above the centre of mass, m
     body_mass_fraction: float = Field(default=0.6, gt=0, lt=1)  # rest of the mass sits in the 4 motors
     yaw_torque_per_thrust: float = Field(default=0.016, gt=0)   # rotor drag torque / thrust, m
     motor_tau_s: float = Field(default=0.02, ge=0, le=0.1)      # first-order motor lag; 0 = none

@@ -56,13 +56,20 @@ def rotor_positions(cfg: SitlConfig, name: str) -> np.ndarray:
     return np.array([[sx * a, sy * a, h] for sx, sy in _ROTOR_DIRS_FLU])
 
 
+def _body_half_extents(cfg: SitlConfig, name: str) -> tuple[float, float, float]:
+    af = cfg.sitl.airframe
+    half_xy = af.body_half_xy_per_arm * cfg.vehicle(name).arm_length_m
+    return (half_xy, half_xy, af.body_half_z)
+
+
 def vehicle_collision_shapes(cfg: SitlConfig, name: str) -> tuple[CollisionShape, ...]:
     """The union of primitives that is the vehicle's collision hull (central box + 4 rotor discs)."""
     af = cfg.sitl.airframe
-    shapes = [CollisionShape(f"{name}_body", "box", tuple(af.body_half_extents), (0.0, 0.0, 0.0))]
+    arm = cfg.vehicle(name).arm_length_m
+    shapes = [CollisionShape(f"{name}_body", "box", _body_half_extents(cfg, name), (0.0, 0.0, 0.0))]
     for i, p in enumerate(rotor_positions(cfg, name)):
         shapes.append(
-            CollisionShape(f"{name}_rotor_{i}", "cylinder", (af.rotor_radius, af.rotor_half_height),
+            CollisionShape(f"{name}_rotor_{i}", "cylinder", (af.rotor_radius_per_arm * arm, af.rotor_half_height),
                            (float(p[0]), float(p[1]), float(p[2])))
         )
     return tuple(shapes)
@@ -70,12 +77,12 @@ def vehicle_collision_shapes(cfg: SitlConfig, name: str) -> tuple[CollisionShape
 
 def vehicle_inertia(cfg: SitlConfig, name: str) -> VehicleInertia:
     """A realistic rigid body: a central box holding ``body_mass_fraction`` of the mass, motors as point masses
-    at the rotor centres. (Example: 1.2 kg, 0.17 m arm -> about diag(0.0081, 0.0081, 0.0156) kg m^2.)"""
+    at the rotor centres. (Example: 1.2 kg, 0.17 m arm -> about diag(0.0087, 0.0087, 0.0167) kg m^2.)"""
     v = cfg.vehicle(name)
     af = cfg.sitl.airframe
     m_body = v.mass_kg * af.body_mass_fraction
     m_motor = v.mass_kg * (1.0 - af.body_mass_fraction) / N_ROTORS
-    wx, wy, wz = (2.0 * e for e in af.body_half_extents)
+    wx, wy, wz = (2.0 * e for e in _body_half_extents(cfg, name))
     ixx = m_body / 12.0 * (wy * wy + wz * wz)
     iyy = m_body / 12.0 * (wx * wx + wz * wz)
     izz = m_body / 12.0 * (wx * wx + wy * wy)

@@ -68,3 +68,15 @@ def test_mixer_reproduces_unsaturated_wrench_and_respects_limits_when_saturated(
     # a pure roll demand beyond the range keeps its sign
     out = np.array(mixer.mix(11.0, 5.0, 0.0, 0.0))
     assert (xy[:, 1] * out).sum() > 0
+
+
+def test_planner_copy_of_the_collision_hull_matches_the_simulator(cfg):
+    """offboard/collision.py rebuilds the hull (it may not import sitl); the two must describe the same shapes."""
+    from offboard.collision import vehicle_collision_shapes as planner_shapes
+
+    for name in ("chaser", "target"):
+        ours = sorted((s.kind, tuple(np.round(s.size, 9)), tuple(np.round(s.pos, 9)))
+                      for s in vehicle_collision_shapes(cfg, name))
+        theirs = sorted((p.kind, tuple(np.round(p.size, 9)), tuple(np.round(p.pos, 9)))
+                        for p in planner_shapes(cfg.vehicle(name).arm_length_m))
+        assert ours == theirs
