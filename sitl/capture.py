@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import mujoco
-import numpy as np
 
 from sitl.config import SitlConfig
 from sitl.mjcf import vehicle_collision_shapes
@@ -117,7 +116,6 @@ class ContactMonitor:
 
     def __init__(self, cfg: SitlConfig, model: mujoco.MjModel) -> None:
         self._model = model
-        nbody = model.nbody
         self._chaser_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "chaser")
         self._target_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "target")
         self._ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
@@ -139,7 +137,6 @@ class ContactMonitor:
             (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_{i}"), tuple(o.center), o.radius)
             for i, o in enumerate(cfg.world.obstacles)
         ]
-        del nbody
 
     def update(self, time_s: float, data: mujoco.MjData, target_pos, captured: bool,
                chaser_ground_ok: bool, target_ground_ok: bool) -> list[Collision]:

@@ -26,6 +26,7 @@ from sitl.mjcf import (ROTOR_YAW_SIGN, VEHICLES, build_mjcf, max_rotor_thrust, r
 from sitl.position_controller import PositionController
 from sitl.target_motion import KinematicTarget, make_target_motion
 from sitl.truth_log import TruthLog
+from sitl.wind import RandomWalkWind
 
 __all__ = ["VehicleTruth", "World", "Collision", "WorldEvent", "STREAM_WIND", "STREAM_TARGET"]
 
@@ -108,8 +109,6 @@ class World:
         self._target_amax = cfg.vehicle("target").max_thrust_per_mass
         self._target_mode = HOLD
         self._target_armed = True
-
-        from sitl.wind import RandomWalkWind   # local: keeps the import list above about the model
 
         self.wind = RandomWalkWind(cfg.wind, self.dt, self.make_rng(STREAM_WIND))
         bottom = max(s.size[-1] - s.pos[2] for s in vehicle_collision_shapes(cfg, "target"))
