@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 
@@ -51,6 +50,6 @@ class StreamScheduler:
                 interval = self._interval[msg_id]
                 nxt += interval
                 if nxt + eps <= now_s:
-                    nxt = now_s + interval - math.fmod(now_s - nxt, interval)
+                    nxt = now_s + interval  # stalled: re-phase to now instead of sending a burst
                 self._next[msg_id] = nxt
         return out
