@@ -8,7 +8,8 @@ Session setup from ``[zenoh]``:
 - ``mode = "peer"``: multicast scouting off (nothing leaves the machine unasked); listens on the configured
   ``listen`` endpoints, or on ``tcp/127.0.0.1:0`` (loopback, ephemeral port) when none are given, because
   zenoh's own default would listen on every interface; connects to ``connect`` endpoints (retried in the
-  background by zenoh, so start order between processes does not matter).
+  background by zenoh every 0.2-1 s, so start order between processes does not matter and a restarted peer is
+  found again within about a second).
 - ``mode = "client"``: connects to the router(s) in ``connect``; no listening.
 
 Receiving is latest-sample-only: a ``LatestSample`` keeps the newest payload with its receive time
@@ -30,13 +31,16 @@ log = logging.getLogger(__name__)
 
 DEFAULT_PEER_LISTEN = "tcp/127.0.0.1:0"
 CLIENT_CONNECT_TIMEOUT_MS = 5000
+# Reconnect quickly to a peer that went away (a restarted target companion): zenoh's default backoff lets the
+# retry period grow to several seconds, longer than the mission is willing to wait before resuming.
+CONNECT_RETRY = {"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 1.5}
 
 
 class ZenohLinkError(RuntimeError):
     """The session could not be opened or used; the message says which endpoint or key."""
 
 
-def session_config_json(cfg: object) -> dict:
+def session_config_json(cfg: object, client_connect_timeout_ms: int = CLIENT_CONNECT_TIMEOUT_MS) -> dict:
     """The zenoh config (as a dict) for a ``ZenohConfig``; exposed for logs and tests."""
     mode = cfg.mode  # type: ignore[attr-defined]
     connect = list(cfg.connect)  # type: ignore[attr-defined]
@@ -44,7 +48,7 @@ def session_config_json(cfg: object) -> dict:
     doc: dict = {
         "mode": mode,
         "scouting": {"multicast": {"enabled": False}},
-        "connect": {"endpoints": connect},
+        "connect": {"endpoints": connect, "retry": dict(CONNECT_RETRY)},
     }
     if mode == "peer":
         doc["listen"] = {"endpoints": listen or [DEFAULT_PEER_LISTEN]}
@@ -52,7 +56,7 @@ def session_config_json(cfg: object) -> dict:
         if not connect:
             raise ZenohLinkError("zenoh.connect: client mode needs at least one router endpoint")
         doc["listen"] = {"endpoints": []}
-        doc["connect"]["timeout_ms"] = CLIENT_CONNECT_TIMEOUT_MS
+        doc["connect"]["timeout_ms"] = int(client_connect_timeout_ms)
     else:
         raise ZenohLinkError(f"zenoh.mode: unknown mode {mode!r}")
     return doc
@@ -146,9 +150,11 @@ class Publish:
 
 
 class ZenohLink:
-    def __init__(self, cfg: object) -> None:
-        """``cfg`` is the ``ZenohConfig``. Does not open anything; ``open()`` does."""
+    def __init__(self, cfg: object, client_connect_timeout_ms: int = CLIENT_CONNECT_TIMEOUT_MS) -> None:
+        """``cfg`` is the ``ZenohConfig``. Does not open anything; ``open()`` does (in client mode it waits up to
+        ``client_connect_timeout_ms`` for the router, then fails with ZenohLinkError)."""
         self.cfg = cfg
+        self.client_connect_timeout_ms = client_connect_timeout_ms
         self._session: zenoh.Session | None = None
         self._declared: list[object] = []  # publishers, subscribers, tokens: undeclared on close
         self._latest: dict[str, LatestSample] = {}
@@ -161,7 +167,7 @@ class ZenohLink:
             raise ZenohLinkError("this ZenohLink was closed; make a new one")
         if self._session is not None:
             return self
-        doc = session_config_json(self.cfg)
+        doc = session_config_json(self.cfg, self.client_connect_timeout_ms)
         try:
             conf = zenoh.Config.from_json5(json.dumps(doc))
             self._session = zenoh.open(conf)

@@ -238,3 +238,60 @@ def test_liveliness_token_disappears_when_the_publisher_process_is_killed():
             proc.kill()
             proc.wait(timeout=5)
         chaser.close()
+
+
+def test_a_peer_that_starts_or_restarts_later_is_found_within_about_a_second():
+    port = free_tcp_port()
+    chaser = ZenohLink(CFG.zenoh.model_copy(update={"listen": [], "connect": [f"tcp/127.0.0.1:{port}"]}))
+    target = None
+    try:
+        chaser.open()  # nobody listens yet: the session opens anyway and keeps retrying
+        watch = chaser.liveliness_watch("dock/vehicles/target/alive")
+        for _ in range(2):  # first start, then a restart
+            time.sleep(1.2)
+            target = ZenohLink(CFG.zenoh.model_copy(update={"listen": [f"tcp/127.0.0.1:{port}"], "connect": []}))
+            target.open()
+            target.declare_liveliness("dock/vehicles/target/alive")
+            started = time.monotonic()
+            wait_for(lambda: watch.alive, timeout=5.0)
+            assert time.monotonic() - started < 1.5
+            target.close()
+            wait_for(lambda: not watch.alive, timeout=3.0)
+    finally:
+        if target is not None:
+            target.close()
+        chaser.close()
+
+
+def test_client_mode_through_a_router():
+    import zenoh  # the router stands in for zenohd; only this test talks to zenoh directly
+
+    port = free_tcp_port()
+    router = zenoh.open(zenoh.Config.from_json5(json.dumps(
+        {"mode": "router", "listen": {"endpoints": [f"tcp/127.0.0.1:{port}"]},
+         "scouting": {"multicast": {"enabled": False}}})))
+    client_cfg = CFG.zenoh.model_copy(update={"mode": "client", "connect": [f"tcp/127.0.0.1:{port}"]})
+    try:
+        with ZenohLink(client_cfg) as target, ZenohLink(client_cfg) as chaser:
+            watch = chaser.liveliness_watch(chaser.alive_key("target"))
+            latest = chaser.latest_subscriber(chaser.state_key("target"))
+            target.declare_liveliness(target.alive_key("target"))
+            payload, _ = deliver(target.publisher(target.state_key("target")), latest, b"via the router")
+            assert payload == b"via the router"
+            wait_for(lambda: watch.alive)
+            target.close()
+            wait_for(lambda: not watch.alive, timeout=3.0)
+    finally:
+        router.close()
+
+
+def test_client_mode_without_a_router_fails_with_a_clear_error():
+    cfg = CFG.zenoh.model_copy(update={"mode": "client", "connect": [f"tcp/127.0.0.1:{free_tcp_port()}"]})
+    link = ZenohLink(cfg, client_connect_timeout_ms=300)
+    try:
+        started = time.monotonic()
+        with pytest.raises(ZenohLinkError, match="client session"):
+            link.open()
+        assert time.monotonic() - started < 3.0
+    finally:
+        link.close()
