@@ -145,7 +145,7 @@ class ChaserCompanion:
         self._last_position_t = t
         self._advance_thrust_model(dt)
         self.chaser_filter.predict(dt, self._world_accel())
-        self.chaser_filter.update(sample.position_enu)
+        self.chaser_filter.update(sample.position_enu, sample.velocity_enu)
 
         target_state = self.target_feed.poll(t)
         if target_state is not None:

@@ -65,10 +65,19 @@ class DemoOptions:
 @dataclass(frozen=True)
 class DemoResult:
     docked: bool
-    dock_time_s: float | None
+    capture_time_s: float | None  # SITL time since boot
+    offboard_start_s: float | None  # SITL time the chaser entered OFFBOARD: the manoeuvre starts here
+    collisions: int
     reason: str
     run_dir: Path
     offboard_summary: dict | None
+
+    @property
+    def dock_time_s(self) -> float | None:
+        """Capture time measured from the start of the manoeuvre (OFFBOARD entry), as the paper times it."""
+        if self.capture_time_s is None or self.offboard_start_s is None:
+            return None
+        return self.capture_time_s - self.offboard_start_s
 
 
 def start_stack(sup: Supervisor, opts: DemoOptions, ports: DemoPorts) -> None:
@@ -115,8 +124,23 @@ def start_offboard(sup: Supervisor, opts: DemoOptions, ports: DemoPorts) -> None
     )
 
 
+def sitl_event(line: Line, kind: str) -> bool:
+    return line.process == "sitl" and line.tag == "EVENT" and isinstance(line.payload, dict) and line.payload.get("kind") == kind
+
+
 def is_capture(line: Line) -> bool:
-    return line.process == "sitl" and line.tag == "EVENT" and isinstance(line.payload, dict) and line.payload.get("kind") == "captured"
+    return sitl_event(line, "captured")
+
+
+def offboard_start_s(lines: list[Line], vehicle: str = "chaser") -> float | None:
+    for line in lines:
+        if sitl_event(line, "mode") and line.payload.get("vehicle") == vehicle and line.payload.get("mode") == "OFFBOARD":
+            return float(line.payload["t"])
+    return None
+
+
+def collision_count(lines: list[Line]) -> int:
+    return sum(1 for line in lines if sitl_event(line, "collision"))
 
 
 def _format_progress(p: dict) -> str:
@@ -179,11 +203,23 @@ def run_demo(opts: DemoOptions, stop_flag=None) -> DemoResult:
                 pass
     summary_path = opts.run_dir / "offboard" / "offboard_summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else None
-    dock_time = None
-    if capture is not None and isinstance(capture.payload, dict):
-        dock_time = capture.payload.get("t")
-    result = DemoResult(capture is not None, dock_time, reason, opts.run_dir, summary)
+    sitl_lines = sup.children["sitl"].lines
+    capture_t = float(capture.payload["t"]) if capture is not None else None
+    result = DemoResult(
+        capture is not None, capture_t, offboard_start_s(sitl_lines), collision_count(sitl_lines), reason, opts.run_dir, summary
+    )
     (opts.run_dir / "demo_result.json").write_text(
-        json.dumps({"docked": result.docked, "dock_time_s": dock_time, "reason": reason, "offboard": summary}, indent=2)
+        json.dumps(
+            {
+                "docked": result.docked,
+                "dock_time_s": result.dock_time_s,
+                "capture_time_s": capture_t,
+                "offboard_start_s": result.offboard_start_s,
+                "collisions": result.collisions,
+                "reason": reason,
+                "offboard": summary,
+            },
+            indent=2,
+        )
     )
     return result

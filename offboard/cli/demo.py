@@ -32,7 +32,10 @@ def main(argv: list[str] | None = None) -> int:
         stop_flag=stop,
     )
     if result.docked:
-        print(f"DOCKED at t={result.dock_time_s:.2f} s (SITL truth)")
+        print(
+            f"DOCKED: {result.dock_time_s:.2f} s after OFFBOARD entry (SITL truth: capture at t={result.capture_time_s:.2f} s, "
+            f"{result.collisions} collisions)"
+        )
     else:
         print(f"NOT DOCKED: {result.reason}")
     s = result.offboard_summary or {}

@@ -6,13 +6,12 @@ companion's own belief.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import pytest
 
-from offboard.demo import DemoOptions, is_capture, pick_ports, run_demo, start_stack, start_target
+from offboard.demo import DemoOptions, collision_count, is_capture, pick_ports, run_demo, start_stack, start_target
 from offboard.supervisor import Line, Supervisor
 
 pytestmark = pytest.mark.integration
@@ -20,29 +19,12 @@ pytestmark = pytest.mark.integration
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
-def _sitl_collisions(run_dir: Path) -> int | None:
-    path = run_dir / "sitl" / "summary.json"
-    if not path.exists():
-        return None
-    return int(json.loads(path.read_text())["collisions"])
-
-
-def _offboard_start_time(run_dir: Path) -> float | None:
-    """Vehicle time at which the chaser entered OFFBOARD (the start of the docking manoeuvre)."""
-    path = run_dir / "sitl" / "summary.json"
-    if not path.exists():
-        return None
-    return json.loads(path.read_text()).get("offboard_start_s")
-
-
 @pytest.mark.parametrize("speed_factor", [1.0, 3.0])
 def test_static_scenario_docks_within_10_s_over_the_wire(tmp_path, speed_factor):
     result = run_demo(DemoOptions(CONFIGS / "paper.toml", tmp_path, seed=1, speed_factor=speed_factor, quiet=True))
     assert result.docked, result.reason
-    start = _offboard_start_time(tmp_path)
-    assert start is not None
-    assert result.dock_time_s - start <= 10.0
-    assert _sitl_collisions(tmp_path) == 0
+    assert result.dock_time_s is not None and result.dock_time_s <= 10.0
+    assert result.collisions == 0
     s = result.offboard_summary
     assert s is not None and s["fallbacks"] <= s["plans"] // 10
 
@@ -50,7 +32,7 @@ def test_static_scenario_docks_within_10_s_over_the_wire(tmp_path, speed_factor)
 def test_constant_velocity_target_docks_over_the_wire(tmp_path):
     result = run_demo(DemoOptions(CONFIGS / "constant_velocity.toml", tmp_path, seed=2, speed_factor=2.0, quiet=True))
     assert result.docked, result.reason
-    assert _sitl_collisions(tmp_path) == 0
+    assert result.collisions == 0
 
 
 def _progress(line: Line) -> dict | None:
@@ -80,4 +62,4 @@ def test_target_companion_killed_mid_approach_aborts_then_resumes_and_docks(tmp_
         assert resumed is not None, "chaser did not resume when the target came back"
         captured = sup.wait_for(is_capture, timeout=60)
         assert captured is not None, "not docked after resuming"
-    assert _sitl_collisions(tmp_path) == 0
+        assert collision_count(sup.children["sitl"].lines) == 0
