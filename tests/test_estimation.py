@@ -202,3 +202,20 @@ def test_nis_monitor_gate_is_the_chi_square_quantile():
     m = NisMonitor(3)
     assert m.gate == pytest.approx(16.27, abs=0.01)
     assert m.check(2.0) and not m.check(20.0) and not m.check(float("nan"))
+
+
+def test_chaser_filter_with_velocity_measurements_converges_faster():
+    w = np.array([0.3, 0.2, -0.2])
+    rng = np.random.default_rng(9)
+    dt = 1.0 / RATE_HZ
+    errs = {}
+    for use_velocity in (False, True):
+        f = ChaserFilter(EST)
+        p, v = np.zeros(3), np.zeros(3)
+        for _ in range(int(2.0 * RATE_HZ)):
+            p = p + v * dt + 0.5 * w * dt * dt
+            v = v + w * dt
+            f.predict(dt, np.zeros(3))
+            f.update(p + rng.normal(0.0, 0.02, 3), v + rng.normal(0.0, 0.02, 3) if use_velocity else None)
+        errs[use_velocity] = float(np.linalg.norm(f.disturbance - w))
+    assert errs[True] < 0.1 and errs[True] < errs[False]

@@ -411,3 +411,15 @@ def test_close_is_idempotent_and_poll_after_close_is_empty():
     lk.close()
     assert lk.poll() == []
     assert lk.send_heartbeat() is False
+
+
+def test_euler_attitude_and_landed_state_are_decoded(link, autopilot):
+    connect(link, autopilot)
+    # ATTITUDE in NED/FRD: level, yaw +90 deg = facing east = identity in ENU/FLU
+    autopilot.mav.send(autopilot.mav.attitude_encode(2000, 0.0, 0.0, math.pi / 2, 0.1, 0.0, 0.0))
+    autopilot.mav.send(autopilot.mav.extended_sys_state_encode(0, 2))  # MAV_LANDED_STATE_IN_AIR
+    items = until(lambda items: any(isinstance(i, Attitude) for i in items) and link.status.in_air, link, autopilot)
+    att = next(i for i in items if isinstance(i, Attitude))
+    np.testing.assert_allclose(att.quaternion_enu_flu, [1.0, 0.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(att.body_rates_flu, [0.1, 0.0, 0.0], atol=1e-7)
+    assert link.status.landed_state == 2
