@@ -100,6 +100,14 @@ class ReducedModel:
         B[..., 8, 2] = 1.0 / self.tau_t
         return A, B
 
+    def rk4_step(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+        """One classical Runge-Kutta step of the continuous model (the 'truth' of reduced-model simulations)."""
+        k1 = self.f(x, u)
+        k2 = self.f(x + 0.5 * h * k1, u)
+        k3 = self.f(x + 0.5 * h * k2, u)
+        k4 = self.f(x + h * k3, u)
+        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
     # ---------------------------------------------------------------- discrete map used by the SCP
     def step_mean(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Step-mean of the lag states [phi, theta, a_T] under a held command."""

@@ -91,7 +91,8 @@ class Plan:
 
     def command_at(self, t: float) -> tuple[float, float, float]:
         """(roll_cmd, pitch_cmd, a_cmd) held over [t0 + k dt, t0 + (k+1) dt); clamped to the plan's ends."""
-        k = int(np.floor((t - self.t0) / self.dt)) if np.isfinite(t) else 0
+        # the epsilon keeps t = t0 + k*dt (computed in floating point) in knot k, not k-1
+        k = int(np.floor((t - self.t0) / self.dt + 1e-9)) if np.isfinite(t) else 0
         k = min(max(k, 0), self.inputs.shape[0] - 1)
         u = self.inputs[k]
         return float(u[0]), float(u[1]), float(u[2])

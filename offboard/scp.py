@@ -5,6 +5,10 @@ Decision vector (``N`` knots, ``Kc`` cone knots, blocks in this order)::
     p_1..p_N (3N) | v_1..v_N (3N) | s_1..s_N (3N lag states roll, pitch, a_T) | u_0..u_{N-1} (3N)
     | nu_0..nu_{N-1} (3N, velocity virtual control) | sigma_cone (Kc) | s_obs (1) | s_col (1)
 
+The state and input blocks are deviations from the nominal (the linearisation trajectory), so the solver's
+objective is the change of the convex cost and its gap tolerances are meaningful near convergence, where the
+absolute costs are small next to their constant parts.
+
 Why it is lean (``15N + Kc + 2`` variables, ``~26N + 5Kc + 2`` rows for one obstacle):
   * ``x_0`` is data, and ``w`` is constant over the horizon: neither has variables or rows.
   * The lag rows ``s_{k+1} = alpha s_k + (1-alpha) u_k`` are the exact discretisation: linear, no virtual control.
@@ -245,6 +249,8 @@ class ScpProblem:
         self._b[self.r_speed[:, 0]] = pc.max_speed
         self.alpha_min = pc.alpha_min
         self.last_subproblem: Subproblem | None = None
+        # Benchmarks set a list here to receive (subproblem, optimal cost, status) of every iteration.
+        self.record: list[tuple[Subproblem, float, str]] | None = None
         self._col_p = np.zeros((N, 3))
         # Clarabel equilibrates once, at construction, and scales later updates with that equilibration: build
         # it on representative values (hover at the origin, cone on, docking point below), not on placeholders.
@@ -299,7 +305,12 @@ class ScpProblem:
 
     def assemble(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, ref: ScpReference, radius: float,
                  col: CollisionLinearisation) -> Subproblem:
-        """Write q, b and A's values for the linearisation about (X, U) into the solver."""
+        """Write q, b and A's values for the linearisation about the nominal (X, U) into the solver.
+
+        The variables are deviations from the nominal, so the solver's objective is the change of the convex cost
+        (no large constant offset: Clarabel's gap tolerances then mean what they say). ``X`` is normally the
+        nonlinear rollout of ``U`` from ``x0``; the nominal's own defect in the exact rows is carried in ``b``.
+        """
         N, dt, mdl = self.N, self.dt, self.model
         mean = mdl.step_mean(X[:-1, SS], U)
         J = mdl.acceleration_jacobian(mean)  # (N, 3, 3)
@@ -310,52 +321,54 @@ class ScpProblem:
         vals[self.sl_js] = (-dt * js[1:]).ravel()
         vals[self.sl_ju] = (-dt * ju).ravel()
         b = self._b
-        # dynamics right-hand sides
-        c = dt * (acc - np.einsum("kij,kj->ki", js, X[:-1, SS]) - np.einsum("kij,kj->ki", ju, U))
-        c[0] += x0[VS] + dt * js[0] @ x0[SS]
-        b[self.rv] = c
-        b[self.rp[0]] = x0[PS] + 0.5 * dt * x0[VS]
-        b[self.rs[0]] = mdl.alpha * x0[SS]
+        p_bar, v_bar, s_bar = X[:, PS], X[:, VS], X[:, SS]
+        # dynamics rows: minus the nominal's defect (zero for a rollout)
+        b[self.rp] = -(p_bar[1:] - p_bar[:-1] - 0.5 * dt * (v_bar[:-1] + v_bar[1:]))
+        b[self.rv] = -(v_bar[1:] - v_bar[:-1] - dt * acc)
+        b[self.rs] = -(s_bar[1:] - mdl.alpha * s_bar[:-1] - (1.0 - mdl.alpha) * U)
         # input box with the trust region
         lo = np.maximum(self.u_min, U - radius * self.u_scale)
         hi = np.minimum(self.u_max, U + radius * self.u_scale)
-        b[self.r_uhi] = hi.ravel()
-        b[self.r_ulo] = -lo.ravel()
-        # obstacles: n'(p - p_o) >= clearance - s, n from the nominal
-        p_bar = X[1:, PS]
+        b[self.r_uhi] = (hi - U).ravel()
+        b[self.r_ulo] = (U - lo).ravel()
+        # obstacles: |p_bar - p_o| + n'dp >= clearance - s, n from the nominal
+        pk = p_bar[1:]
         n_obs = self.obstacles.shape[0]
         if n_obs:
-            diff = p_bar[None] - self.obstacles[:, None]
+            diff = pk[None] - self.obstacles[:, None]
             dist = np.linalg.norm(diff, axis=2, keepdims=True)
             normal = np.where(dist > 1e-6, diff / np.maximum(dist, 1e-6), np.array([0.0, 0.0, 1.0]))
             offset = self.obstacle_clearance[:, None] + np.einsum("oki,oi->ok", normal, self.obstacles)
             vals[self.sl_obs] = (-normal).ravel()
-            b[self.r_obs] = -offset
+            b[self.r_obs] = np.einsum("oki,ki->ok", normal, pk) - offset
         else:
             normal = np.zeros((0, N, 3))
             offset = np.zeros((0, N))
-        # chaser-target distance: d_bar + g'(p - p_bar) >= alpha_min - s
+        # chaser-target distance: d_bar + g'(p - p_lin) >= alpha_min - s
         g = np.where(col.active[:, None], col.gradient, 0.0)
-        col_off = np.where(col.active, self.alpha_min - col.distance + np.einsum("ki,ki->k", g, p_bar), -1.0)
+        col_off = np.where(col.active, self.alpha_min - col.distance + np.einsum("ki,ki->k", g, self._col_p), -1.0)
         vals[self.sl_col] = (-g).ravel()
-        b[self.r_col] = -col_off
+        b[self.r_col] = np.einsum("ki,ki->k", g, pk) - col_off
+        # speed SOC around the nominal velocity
+        b[self.r_speed[:, 1:]] = v_bar[1:]
         # cone
-        apex = ref.cone_apex[self.cone_k]
+        e_bar = p_bar[self.cone_k] - ref.cone_apex[self.cone_k]
         if ref.cone_active:
             vals[self.sl_cone0] = np.tile(self.axis / self.cos_cone, self.Kc)
             vals[self.sl_cone1] = -1.0
-            b[self.r_cone[:, 0]] = apex @ self.axis / self.cos_cone
-            b[self.r_cone[:, 1:]] = -apex
+            b[self.r_cone[:, 0]] = -(e_bar @ self.axis) / self.cos_cone
+            b[self.r_cone[:, 1:]] = e_bar
         else:
             vals[self.sl_cone0] = 0.0
             vals[self.sl_cone1] = 0.0
             b[self.r_cone[:, 0]] = 1.0
             b[self.r_cone[:, 1:]] = 0.0
-        # linear cost terms
+        # linear cost terms: gradients of the quadratic costs at the nominal
         q = self._q
-        q[self.iP] = -2.0 * self.wp * ref.position[1:]
-        q[self.iV] = -2.0 * self.wv * ref.velocity[1:]
-        q[self.iU] = -2.0 * (self.wu * self.u_hover + self.rho_u * U)
+        q[self.iP] = 2.0 * self.wp * (pk - ref.position[1:])
+        q[self.iV] = 2.0 * self.wv * (v_bar[1:] - ref.velocity[1:])
+        q[self.iS] = 2.0 * self.ws * s_bar[1:]
+        q[self.iU] = 2.0 * self.wu * (U - self.u_hover)
         if self.solver is not None:
             self.solver.update(q=q, A_data=vals[self._perm], b=b)
         sub = Subproblem(x0=x0, x_bar=X, u_bar=U, jac_s=js, jac_u=ju, acc_bar=acc, u_lo=lo, u_hi=hi,
@@ -363,15 +376,10 @@ class ScpProblem:
         self.last_subproblem = sub
         return sub
 
-    def objective_constant(self, U: np.ndarray, ref: ScpReference) -> float:
-        """The constant dropped from 1/2 z'Pz + q'z (so the total equals the cost of the formulation)."""
-        return float(np.sum(self.wp * ref.position[1:] ** 2) + np.sum(self.wv * ref.velocity[1:] ** 2)
-                     + np.sum(self.wu * self.u_hover ** 2) + self.rho_u * np.sum(U * U))
-
-    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(states knots 1..N as (N, 9) [p, v, s], inputs (N, 3), nu (N, 3))."""
-        X = np.concatenate([z[self.iP], z[self.iV], z[self.iS]], axis=1)
-        return X, z[self.iU], z[self.iNU]
+    def unpack(self, z: np.ndarray, sub: Subproblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Absolute (states knots 1..N as (N, 9) [p, v, s], inputs (N, 3), nu (N, 3)) from a solution."""
+        X = np.concatenate([z[self.iP], z[self.iV], z[self.iS]], axis=1) + sub.x_bar[1:, 0:9]
+        return X, z[self.iU] + sub.u_bar, z[self.iNU]
 
     # ------------------------------------------------------------------ the SCvx loop
     def solve(self, x0: np.ndarray, u_init: np.ndarray, ref: ScpReference, yaw: float = 0.0,
@@ -393,18 +401,22 @@ class ScpProblem:
         for it in range(iters):
             t0 = time.perf_counter()
             self.assemble(x0, X, U, ref, radius, col)
+            J_lin0 = self.trajectory_cost(X, U, ref)  # the convex cost at the nominal (deviations zero)
             t1 = time.perf_counter()
             res = self.solver.solve()
             t2 = time.perf_counter()
             status = res.status
+            if self.record is not None:
+                self.record.append((self.last_subproblem, res.objective + J_lin0, status))
             if not res.ok:
                 timings.append(IterationTiming(t1 - t0, t2 - t1, time.perf_counter() - t0))
                 break
             solved_any = True
             z = res.x
-            U_new = np.clip(z[self.iU], self.u_min, self.u_max)
+            du = z[self.iU]
+            U_new = np.clip(U + du, self.u_min, self.u_max)
             nu = z[self.iNU]
-            L = res.objective + self.objective_constant(U, ref) - self.rho_u * float(np.sum((z[self.iU] - U) ** 2))
+            L = res.objective + J_lin0 - self.rho_u * float(np.sum(du * du))
             X_new = self.model.rollout(x0, U_new)
             J_new = self.merit(X_new, U_new, ref, col)
             predicted = J_ref - L

@@ -35,11 +35,7 @@ class LoopResult:
 
 
 def rk4(model: ReducedModel, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
-    k1 = model.f(x, u)
-    k2 = model.f(x + 0.5 * h * k1, u)
-    k3 = model.f(x + 0.5 * h * k2, u)
-    k4 = model.f(x + h * k3, u)
-    return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return model.rk4_step(x, u, h)
 
 
 def run_reduced_loop(cfg: OffboardConfig, target_velocity: np.ndarray | None = None, duration_s: float = 12.0,

@@ -69,7 +69,8 @@ def test_solution_satisfies_exact_rows_limits_trust_region_and_speed(scp, cfg):
     scp.assemble(x0, X, U, reference(cfg, False), radius, no_rows(N))
     r = scp.solver.solve()
     assert r.ok
-    Z, Uz, nu = scp.unpack(r.x)
+    sub = scp.last_subproblem
+    Z, Uz, nu = scp.unpack(r.x, sub)
     p = np.vstack([x0[0:3], Z[:, 0:3]])
     v = np.vstack([x0[3:6], Z[:, 3:6]])
     s = np.vstack([x0[6:9], Z[:, 6:9]])
@@ -81,7 +82,6 @@ def test_solution_satisfies_exact_rows_limits_trust_region_and_speed(scp, cfg):
     assert np.all(np.abs(Uz - U) <= radius * scp.u_scale + tol)
     assert np.all(np.linalg.norm(v[1:], axis=1) <= cfg.planner.max_speed + tol)
     # obstacle half-spaces at every knot (nominal straight through: the normals come from the nominal)
-    sub = scp.last_subproblem
     assert np.all(np.einsum("oki,ki->ok", sub.obs_normal, p[1:]) >= sub.obs_offset - r.x[scp.iSOBS] - tol)
     # linearised velocity rows with the virtual control
     acc_lin = sub.acc_bar + np.einsum("kij,kj->ki", sub.jac_s, s[:-1] - X[:-1, 6:9]) + np.einsum("kij,kj->ki", sub.jac_u, Uz - U)
