@@ -42,21 +42,32 @@ class AttitudeController:
     def update(self, q, omega, q_sp, integrate: bool = True) -> tuple[float, float, float]:
         """Torque (FLU, N m) driving attitude ``q`` (w, x, y, z; body FLU -> world ENU) to ``q_sp``."""
         w, x, y, z = q
-        ew, ex, ey, ez = quat_mul((w, -x, -y, -z), q_sp)   # error in the body frame
+        b0, b1, b2, b3 = q_sp
+        # error in the body frame: conj(q) * q_sp (inlined: this runs at 1 kHz)
+        ew = w * b0 + x * b1 + y * b2 + z * b3
+        ex = w * b1 - x * b0 - y * b3 + z * b2
+        ey = w * b2 + x * b3 - y * b0 - z * b1
+        ez = w * b3 - x * b2 + y * b1 - z * b0
         if ew < 0.0:                                        # shortest rotation
             ex, ey, ez = -ex, -ey, -ez
         kq, mr = self._kq, self._max_rate
-        rx = min(max(kq[0] * ex, -mr[0]), mr[0])
-        ry = min(max(kq[1] * ey, -mr[1]), mr[1])
-        rz = min(max(kq[2] * ez, -mr[2]), mr[2])
+        # clamps as conditionals: cheaper than min(max()) calls in the hot loop
+        rx, m = kq[0] * ex, mr[0]
+        rx = rx if -m <= rx <= m else (m if rx > 0.0 else -m)
+        ry, m = kq[1] * ey, mr[1]
+        ry = ry if -m <= ry <= m else (m if ry > 0.0 else -m)
+        rz, m = kq[2] * ez, mr[2]
+        rz = rz if -m <= rz <= m else (m if rz > 0.0 else -m)
         wx, wy, wz = omega
         exr, eyr, ezr = rx - wx, ry - wy, rz - wz
-        ki, lim = self._ki, self._ilim
         if integrate:
-            dt = self._dt
-            self._ix = min(max(self._ix + ki[0] * exr * dt, -lim[0]), lim[0])
-            self._iy = min(max(self._iy + ki[1] * eyr * dt, -lim[1]), lim[1])
-            self._iz = min(max(self._iz + ki[2] * ezr * dt, -lim[2]), lim[2])
+            ki, lim, dt = self._ki, self._ilim, self._dt
+            v, m = self._ix + ki[0] * exr * dt, lim[0]
+            self._ix = v if -m <= v <= m else (m if v > 0.0 else -m)
+            v, m = self._iy + ki[1] * eyr * dt, lim[1]
+            self._iy = v if -m <= v <= m else (m if v > 0.0 else -m)
+            v, m = self._iz + ki[2] * ezr * dt, lim[2]
+            self._iz = v if -m <= v <= m else (m if v > 0.0 else -m)
         kp, kd, j = self._kp, self._kd, self._j
         px, py, pz = self._prev
         self._prev = (wx, wy, wz)

@@ -47,13 +47,17 @@ def attitude_from_thrust_dir(fx: float, fy: float, fz: float, yaw: float) -> tup
 
 class PositionController:
     def __init__(self, gains: PositionGains, gravity: float, max_thrust_per_mass: float, dt: float) -> None:
-        self._g = gains
         self._kp = tuple(gains.pos_p)
         self._kv = tuple(gains.vel_p)
         self._ki = tuple(gains.vel_i)
         self._grav = gravity
         self._amax = max_thrust_per_mass
         self._tan_tilt = math.tan(math.radians(gains.max_tilt_deg))
+        self._vmax_xy = gains.max_speed_xy
+        self._vmax_z = gains.max_speed_z
+        self._land_speed = gains.land_speed
+        self._ilim = gains.vel_i_limit
+        self._fz_min = 0.1 * gravity
         self._dt = dt
         self.reset()
 
@@ -62,29 +66,37 @@ class PositionController:
 
     def update(self, p, v, p_sp, yaw: float, descend: bool = False) -> tuple[tuple[float, float, float, float], float]:
         """(q_sp, thrust_norm) that holds ``p_sp`` (or, with ``descend``, its x/y while sinking at land speed)."""
-        g = self._g
         kp, kv, ki = self._kp, self._kv, self._ki
         vx = kp[0] * (p_sp[0] - p[0])
         vy = kp[1] * (p_sp[1] - p[1])
-        sp = math.hypot(vx, vy)
-        if sp > g.max_speed_xy:
-            vx, vy = vx * g.max_speed_xy / sp, vy * g.max_speed_xy / sp
+        sp2, vmax = vx * vx + vy * vy, self._vmax_xy
+        if sp2 > vmax * vmax:
+            k = vmax / math.sqrt(sp2)
+            vx, vy = vx * k, vy * k
         if descend:
-            vz = -g.land_speed
+            vz = -self._land_speed
         else:
-            vz = min(max(kp[2] * (p_sp[2] - p[2]), -g.max_speed_z), g.max_speed_z)
+            vz, m = kp[2] * (p_sp[2] - p[2]), self._vmax_z
+            vz = vz if -m <= vz <= m else (m if vz > 0.0 else -m)
         ex, ey, ez = vx - v[0], vy - v[1], vz - v[2]
-        dt, lim = self._dt, g.vel_i_limit
-        self._ix = min(max(self._ix + ki[0] * ex * dt, -lim), lim)
-        self._iy = min(max(self._iy + ki[1] * ey * dt, -lim), lim)
-        self._iz = min(max(self._iz + ki[2] * ez * dt, -lim), lim)
-        fx = kv[0] * ex + self._ix
-        fy = kv[1] * ey + self._iy
-        fz = kv[2] * ez + self._iz + self._grav
-        fz = max(fz, 0.1 * self._grav)               # never command thrust downward
-        fh = math.hypot(fx, fy)
+        dt, m = self._dt, self._ilim
+        # integrators clamped with conditionals: cheaper than min(max()) calls at 1 kHz
+        i = self._ix + ki[0] * ex * dt
+        self._ix = i = i if -m <= i <= m else (m if i > 0.0 else -m)
+        fx = kv[0] * ex + i
+        i = self._iy + ki[1] * ey * dt
+        self._iy = i = i if -m <= i <= m else (m if i > 0.0 else -m)
+        fy = kv[1] * ey + i
+        i = self._iz + ki[2] * ez * dt
+        self._iz = i = i if -m <= i <= m else (m if i > 0.0 else -m)
+        fz = kv[2] * ez + i + self._grav
+        if fz < self._fz_min:                        # never command thrust downward
+            fz = self._fz_min
+        fh2 = fx * fx + fy * fy
         fh_max = fz * self._tan_tilt
-        if fh > fh_max:
-            fx, fy = fx * fh_max / fh, fy * fh_max / fh
-        thrust = math.sqrt(fx * fx + fy * fy + fz * fz) / self._amax
-        return attitude_from_thrust_dir(fx, fy, fz, yaw), min(max(thrust, 0.0), 1.0)
+        if fh2 > fh_max * fh_max:
+            k = fh_max / math.sqrt(fh2)
+            fx, fy = fx * k, fy * k
+            fh2 = fh_max * fh_max
+        thrust = math.sqrt(fh2 + fz * fz) / self._amax
+        return attitude_from_thrust_dir(fx, fy, fz, yaw), (thrust if thrust < 1.0 else 1.0)

@@ -135,6 +135,7 @@ class World:
         for name in self.vehicle_names:
             self.truth_log.record_mode(0.0, name, "hold")
         self._bad_qacc = 0
+        self._truth_cache: dict[str, VehicleTruth] = {}
         self._sample_truth()
         self._closed = False
 
@@ -245,6 +246,17 @@ class World:
 
     # ------------------------------------------------------------------ truth
     def truth(self, name: str) -> VehicleTruth:
+        """Ground-truth state now (cached until the next physics step: telemetry asks several times a chunk)."""
+        cached = self._truth_cache.get(name)
+        if cached is not None:
+            return cached
+        truth = self._make_truth(name)
+        for arr in (truth.position, truth.velocity, truth.acceleration, truth.quaternion, truth.body_rates):
+            arr.flags.writeable = False      # shared by every caller until the next step
+        self._truth_cache[name] = truth
+        return truth
+
+    def _make_truth(self, name: str) -> VehicleTruth:
         self._check_name(name)
         if name == "chaser":
             fc = self._fc
@@ -262,6 +274,8 @@ class World:
     # ------------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps; controllers, wind, target, capture and contacts run every step."""
+        if n > 0:
+            self._truth_cache.clear()
         for _ in range(int(n)):
             self._step_once()
 
