@@ -240,6 +240,10 @@ def load_sitl_config(path: str | Path, overrides: dict[str, Any] | None = None) 
                 f"{path}: vehicles.{name}.hover_thrust: hover_thrust * max_thrust_per_mass must equal gravity "
                 f"within 5 % (got {v.hover_thrust * v.max_thrust_per_mass:.3f} m/s^2)"
             )
+    min_z = cfg.sitl.airframe.body_half_z + 0.05
+    for key in ("chaser_start", "target_start"):
+        if getattr(cfg.scenario, key)[2] < min_z:
+            raise SitlConfigError(f"{path}: scenario.{key}: vehicles boot airborne: z must be >= {min_z:.3f} m")
     if cfg.wind.max_speed == 0 and cfg.wind.sigma > 0:
         raise SitlConfigError(f"{path}: wind.max_speed: must be > 0 when wind.sigma > 0")
     return cfg

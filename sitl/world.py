@@ -132,8 +132,6 @@ class World:
         self.truth_log = TruthLog(self.vehicle_names)
         self._log_every = max(1, int(round(1.0 / (cfg.sitl.truth_log_rate_hz * self.dt))))
         self._events: list[WorldEvent] = []
-        for name in self.vehicle_names:
-            self.truth_log.record_mode(0.0, name, "hold")
         self._bad_qacc = 0
         self._truth_cache: dict[str, VehicleTruth] = {}
         self._sample_truth()

@@ -67,3 +67,8 @@ def test_extends_and_overrides_change_only_what_they_name(tmp_path):
     cfg = load_sitl_config(child, {"sitl": {"truth_log_rate_hz": 50.0}})
     assert cfg.wind.sigma == 0.5 and cfg.wind.max_speed == 2.5
     assert cfg.sitl.truth_log_rate_hz == 50.0 and cfg.sitl.physics_dt == 0.001
+
+
+def test_start_below_the_airframe_is_an_error_naming_the_key():
+    with pytest.raises(SitlConfigError, match="scenario.target_start"):
+        load_sitl_config(PAPER, {"scenario": {"target_start": [1.0, 0.0, 0.0]}})
