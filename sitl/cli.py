@@ -101,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     remote_host, remote_base = args.offboard_remote if args.offboard_remote else (None, None)
     try:
         wire = SitlWireConfig.from_table(
-            None,
+            cfg.sitl.wire,
             str(args.config),
             bind_address=args.bind_address or cfg.sitl.bind_address,
             offboard_bind_base_port=args.offboard_bind_base_port,

@@ -28,7 +28,7 @@ class LockstepSitl:
     ) -> None:
         from sitl.world import World
 
-        self.wire = wire or SitlWireConfig()
+        self.wire = wire or SitlWireConfig.from_table(cfg.sitl.wire, str(getattr(cfg, "source_path", "<config>")))
         self.run_dir = Path(run_dir) if run_dir is not None else None
         if self.run_dir is not None:
             self.run_dir.mkdir(parents=True, exist_ok=True)

@@ -1,15 +1,15 @@
 """The wire side's settings: ports, remotes and telemetry rates (PROTOCOL.md defaults), validated with pydantic.
 
 These are not paper numbers: they are PX4 SITL's port layout and stream rates, so they have defaults here and the
-CLI overrides them. ``SitlWireConfig.from_table`` reads an optional ``wire`` sub-table of ``[sitl]`` (plain dict)
-once the physics side's ``SitlParams`` accepts it; until then the defaults and CLI flags are the only source.
+CLI overrides them. ``SitlWireConfig.from_table`` reads the ``[sitl.wire]`` sub-table (kept opaque by
+``sitl.config.SitlParams.wire``); CLI flags win over it, it wins over these defaults.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from sitl.mavlink_codec import mavlink2
 
@@ -57,6 +57,26 @@ class SitlWireConfig(BaseModel):
     chunk_steps: int = Field(default=5, ge=1, le=50)
     offboard_streams_hz: dict[int, float] = Field(default_factory=lambda: dict(OFFBOARD_STREAMS_HZ))
     gcs_streams_hz: dict[int, float] = Field(default_factory=lambda: dict(GCS_STREAMS_HZ))
+
+    @field_validator("offboard_streams_hz", "gcs_streams_hz", mode="before")
+    @classmethod
+    def _streams_by_name(cls, value: Any, info: Any) -> Any:
+        """A table names streams by message (``ATTITUDE = 100``) and overrides only those; 0 turns one off."""
+        if not isinstance(value, dict):
+            return value
+        defaults = OFFBOARD_STREAMS_HZ if info.field_name == "offboard_streams_hz" else GCS_STREAMS_HZ
+        out: dict[int, float] = dict(defaults)
+        for key, rate in value.items():
+            if isinstance(key, str) and not key.isdigit():
+                msg_id = getattr(M, f"MAVLINK_MSG_ID_{key.upper()}", None)
+                if msg_id is None:
+                    raise ValueError(f"unknown MAVLink message {key!r}")
+            else:
+                msg_id = int(key)
+            if not isinstance(rate, (int, float)) or rate < 0 or rate > 1000:
+                raise ValueError(f"{key}: rate must be 0..1000 Hz")
+            out[msg_id] = float(rate)
+        return {k: v for k, v in out.items() if v > 0}
 
     @classmethod
     def from_table(cls, table: dict[str, Any] | None, source: str = "<config>", **overrides: Any) -> "SitlWireConfig":
