@@ -1,9 +1,9 @@
 """The chaser's companion loop: estimate, plan, command (DESIGN.md "Offboard internals").
 
-Event-driven on the vehicle's LOCAL_POSITION_NED: each sample updates the chaser filter and is answered at once
-with a SET_ATTITUDE_TARGET from the current plan (so telemetry -> setpoint latency is the filter update, not
-the solve); a replan follows when the replan period of vehicle time has passed, and its plan serves the next
-samples. The clock is the vehicle clock from telemetry, so the loop runs unchanged at any SITL speed factor.
+Event-driven on the vehicle's LOCAL_POSITION_NED: each sample updates the chaser filter, and the newest one is
+answered at once with a SET_ATTITUDE_TARGET from the current plan (so telemetry -> setpoint latency is the
+filter update, not the solve); a replan follows when the replan period of vehicle time has passed, and its
+plan serves the next samples. The clock is the vehicle clock from telemetry, so the loop runs unchanged at any SITL speed factor.
 """
 
 from __future__ import annotations
@@ -112,14 +112,18 @@ class ChaserCompanion:
 
     # ---- one cycle -------------------------------------------------------------------------------------------
     def step(self) -> None:
-        """Non-blocking: handle everything that has arrived, answer each position sample with a setpoint."""
+        """Non-blocking: fold everything that has arrived into the estimate, then answer the newest position
+        sample with one setpoint. A backlog (the loop fell behind a fast SITL) costs filter updates, not one
+        replan and setpoint per stale sample."""
         wall = self._wall()
         if wall - self._last_heartbeat_wall >= 1.0:
             self.link.send_heartbeat()
             self._last_heartbeat_wall = wall
+        newest_rx: float | None = None
         for item in self.link.poll():
             if isinstance(item, LocalPosition):
-                self._on_position(item, self._wall())
+                self._fuse_position(item)
+                newest_rx = self._wall()
             elif isinstance(item, Attitude):
                 self._attitude = item
             elif isinstance(item, StatusText):
@@ -128,25 +132,28 @@ class ChaserCompanion:
                     self._captured = True
         if self.link.connected and not self._rates_requested:
             self._request_rates()
+        if newest_rx is not None and self.vehicle_time_s is not None:
+            self._act(self.vehicle_time_s, newest_rx)
 
     def _request_rates(self) -> None:
         self.link.request_rates({32: 50.0, 31: 50.0, 30: 50.0, 245: 5.0})
         self._rates_requested = True
 
-    def _on_position(self, sample: LocalPosition, rx_wall: float) -> None:
+    def _fuse_position(self, sample: LocalPosition) -> None:
         t = sample.time_boot_s
-        self.vehicle_time_s = t
-        self.vehicle_clock.time_s = t
         dt = 0.0 if self._last_position_t is None else t - self._last_position_t
         if dt < 0:  # vehicle rebooted: start the estimate again
             log.warning("vehicle clock went backwards (%.3f -> %.3f): resetting the chaser estimate", self._last_position_t, t)
             self.chaser_filter.reset()
             dt = 0.0
         self._last_position_t = t
+        self.vehicle_time_s = t
+        self.vehicle_clock.time_s = t
         self._advance_thrust_model(dt)
         self.chaser_filter.predict(dt, self._world_accel())
         self.chaser_filter.update(sample.position_enu, sample.velocity_enu)
 
+    def _act(self, t: float, rx_wall: float) -> None:
         target_state = self.target_feed.poll(t)
         if target_state is not None:
             self.target_filter.update(target_state.position, target_state.velocity, target_state.vehicle_time_s)
