@@ -16,10 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import mujoco
-
 from sitl.config import SitlConfig
-from sitl.mjcf import vehicle_collision_shapes
+from sitl.mjcf import Physics, vehicle_collision_shapes
 
 
 @dataclass(frozen=True)
@@ -49,14 +47,13 @@ def _rotate(q, v):
 
 
 class CaptureMonitor:
-    def __init__(self, cfg: SitlConfig, model: mujoco.MjModel) -> None:
+    def __init__(self, cfg: SitlConfig, physics: Physics) -> None:
         self._eps_p = cfg.docking.eps_p
         self._eps_v = cfg.docking.eps_v
         self._r_c = tuple(float(x) for x in cfg.docking.chaser_interface)
         self._r_t = tuple(float(x) for x in cfg.docking.target_interface)
         # quick reject: origins further apart than this cannot have interfaces within eps_p
         self._reject = self._eps_p + math.sqrt(sum(x * x for x in self._r_c)) + math.sqrt(sum(x * x for x in self._r_t))
-        self._weld = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "capture_weld")
         self.captured = False
         self.capture_time_s: float | None = None
         self.last_dp = math.inf
@@ -92,7 +89,7 @@ class CaptureMonitor:
             return True
         return False
 
-    def latch(self, model: mujoco.MjModel, data: mujoco.MjData, pc, qc, pt, qt) -> None:
+    def latch(self, physics: Physics, pc, qc, pt, qt) -> None:
         """Weld the target to the chaser at their current relative pose (body2 pose in body1's frame)."""
         w, x, y, z = qc
         qc_inv = (w, -x, -y, -z)
@@ -105,53 +102,43 @@ class CaptureMonitor:
             a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
             a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
         )
-        model.eq_data[self._weld, 0:3] = 0.0
-        model.eq_data[self._weld, 3:6] = rel
-        model.eq_data[self._weld, 6:10] = relq
-        data.eq_active[self._weld] = 1
+        physics.activate_weld("capture_weld", rel, relq)
 
 
 class ContactMonitor:
     """Classifies MuJoCo contacts into collisions; also answers 'is this vehicle touching the ground'."""
 
-    def __init__(self, cfg: SitlConfig, model: mujoco.MjModel) -> None:
-        self._model = model
-        self._chaser_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "chaser")
-        self._target_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "target")
-        self._ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
-        self._geom_body = model.geom_bodyid.tolist()
-        self._names = [model.geom(i).name for i in range(model.ngeom)]
+    def __init__(self, cfg: SitlConfig, physics: Physics) -> None:
+        self._physics = physics
+        self._chaser_body = physics.body_id("chaser")
+        self._target_body = physics.body_id("target")
+        self._ground = physics.geom_id("ground")
+        self._geom_body = physics.geom_body
+        self._names = physics.geom_names
         self._active: set[tuple[int, int]] = set()
         self.chaser_on_ground = False
         self.target_on_ground = False
         self.collisions: list[Collision] = []
         self.contact_log: list[tuple[float, str, str]] = []   # every new contact episode, collision or not
         # the kinematic target against the static world
-        self._target_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, s.name)
-                              for s in vehicle_collision_shapes(cfg, "target")]
+        self._target_geoms = [physics.geom_id(s.name) for s in vehicle_collision_shapes(cfg, "target")]
         self._target_radius = max(
             math.sqrt(sum(p * p for p in s.pos)) + math.sqrt(sum(h * h for h in s.size))
             for s in vehicle_collision_shapes(cfg, "target")
         )
         self._obstacles = [
-            (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_{i}"), tuple(o.center), o.radius)
+            (physics.geom_id(f"obstacle_{i}"), tuple(o.center), o.radius)
             for i, o in enumerate(cfg.world.obstacles)
         ]
 
-    def update(self, time_s: float, data: mujoco.MjData, target_pos, captured: bool,
+    def update(self, time_s: float, target_pos, captured: bool,
                chaser_ground_ok: bool, target_ground_ok: bool) -> list[Collision]:
         """Look at this step's contacts; return the collisions that started now."""
         pairs: set[tuple[int, int]] = set()
-        ncon = data.ncon
-        if ncon:
-            contact = data.contact
-            g1s = contact.geom1[:ncon].tolist()
-            g2s = contact.geom2[:ncon].tolist()
-            dists = contact.dist[:ncon].tolist()
-            for g1, g2, dist in zip(g1s, g2s, dists):
-                if dist <= 0.0:
-                    pairs.add((g1, g2) if g1 < g2 else (g2, g1))
-        pairs |= self._target_static_pairs(data, target_pos)
+        for g1, g2, dist in self._physics.contacts():
+            if dist <= 0.0:
+                pairs.add((g1, g2) if g1 < g2 else (g2, g1))
+        pairs |= self._target_static_pairs(target_pos)
         if not pairs and not self._active:
             self.chaser_on_ground = self.target_on_ground = False
             return []
@@ -192,18 +179,18 @@ class ContactMonitor:
         self.chaser_on_ground, self.target_on_ground = chaser_ground, target_ground
         return new
 
-    def _target_static_pairs(self, data: mujoco.MjData, p) -> set[tuple[int, int]]:
+    def _target_static_pairs(self, p) -> set[tuple[int, int]]:
         out: set[tuple[int, int]] = set()
         r = self._target_radius
         if p[2] - r <= 0.0:
-            self._pairs_with(data, self._ground, out)
+            self._pairs_with(self._ground, out)
         for gid, c, rad in self._obstacles:
             dx, dy, dz = p[0] - c[0], p[1] - c[1], p[2] - c[2]
             if dx * dx + dy * dy + dz * dz <= (r + rad) ** 2:
-                self._pairs_with(data, gid, out)
+                self._pairs_with(gid, out)
         return out
 
-    def _pairs_with(self, data: mujoco.MjData, static_geom: int, out: set[tuple[int, int]]) -> None:
+    def _pairs_with(self, static_geom: int, out: set[tuple[int, int]]) -> None:
         for g in self._target_geoms:
-            if mujoco.mj_geomDistance(self._model, data, g, static_geom, 0.01, None) <= 0.0:
+            if self._physics.geom_distance(g, static_geom, 0.01) <= 0.0:
                 out.add((g, static_geom) if g < static_geom else (static_geom, g))

@@ -12,7 +12,8 @@ World ENU (z up, gravity -z), bodies FLU. Names are stable and part of the inter
 - equality ``capture_weld`` (chaser to target, inactive until capture latches it)
 
 The planner builds its chaser-target signed distance from :func:`vehicle_collision_shapes`, so the primitives
-are defined once, here.
+are defined once, here. :class:`Physics` is the one thin adapter over the MuJoCo API: the rest of ``sitl``
+touches MuJoCo only through it (and the numpy views of the state it exposes for the hot loop).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from sitl.config import SitlConfig
@@ -166,3 +168,69 @@ def build_mjcf(cfg: SitlConfig) -> str:
 </actuator>
 </mujoco>
 """
+
+
+class Physics:
+    """The compiled world: model + data, name lookups, stepping, signed distance and the capture weld.
+
+    The numpy views ``qpos``, ``qvel``, ``qacc``, ``ctrl``, ``act``, ``actuator_force``, ``xfrc_applied``,
+    ``mocap_pos`` and ``mocap_quat`` are MuJoCo's own buffers (writes go straight into the simulation).
+    """
+
+    def __init__(self, cfg: SitlConfig) -> None:
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(cfg))
+        self.data = mujoco.MjData(self.model)
+        m, d = self.model, self.data
+        self.timestep = float(m.opt.timestep)
+        self.qpos, self.qvel, self.qacc = d.qpos, d.qvel, d.qacc
+        self.ctrl, self.act, self.actuator_force = d.ctrl, d.act, d.actuator_force
+        self.xfrc_applied, self.mocap_pos, self.mocap_quat = d.xfrc_applied, d.mocap_pos, d.mocap_quat
+        self.geom_body = m.geom_bodyid.tolist()
+        self.geom_names = [m.geom(i).name for i in range(m.ngeom)]
+        self._step = mujoco.mj_step
+        self._distance = mujoco.mj_geomDistance
+
+    def body_id(self, name: str) -> int:
+        return self._id(mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def geom_id(self, name: str) -> int:
+        return self._id(mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    def mocap_index(self, body_name: str) -> int:
+        return int(self.model.body_mocapid[self.body_id(body_name)])
+
+    def _id(self, kind: mujoco.mjtObj, name: str) -> int:
+        idx = mujoco.mj_name2id(self.model, kind, name)
+        if idx < 0:
+            raise KeyError(f"the model has no {kind.name[6:].lower()} named {name!r}")
+        return int(idx)
+
+    def forward(self) -> None:
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self) -> None:
+        self._step(self.model, self.data)
+
+    def contacts(self) -> list[tuple[int, int, float]]:
+        """(geom1, geom2, signed distance) of this step's contacts."""
+        n = self.data.ncon
+        if not n:
+            return []
+        c = self.data.contact
+        return list(zip(c.geom1[:n].tolist(), c.geom2[:n].tolist(), c.dist[:n].tolist()))
+
+    def geom_distance(self, geom1: int, geom2: int, distmax: float) -> float:
+        """Signed distance between two geoms at the current poses (negative = penetration), capped at distmax."""
+        return float(self._distance(self.model, self.data, geom1, geom2, distmax, None))
+
+    def activate_weld(self, name: str, relpos, relquat) -> None:
+        """Switch the weld equality ``name`` on, holding body2 at ``relpos``/``relquat`` in body1's frame."""
+        eq = self._id(mujoco.mjtObj.mjOBJ_EQUALITY, name)
+        self.model.eq_data[eq, 0:3] = 0.0
+        self.model.eq_data[eq, 3:6] = relpos
+        self.model.eq_data[eq, 6:10] = relquat
+        self.data.eq_active[eq] = 1
+
+    def instability_count(self) -> int:
+        """How often MuJoCo reset the state because the accelerations blew up."""
+        return int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)

@@ -14,14 +14,13 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from sitl.attitude_controller import AttitudeController
 from sitl.capture import CaptureMonitor, Collision, ContactMonitor, WorldEvent
 from sitl.config import SitlConfig
 from sitl.mixer import QuadMixer
-from sitl.mjcf import (ROTOR_YAW_SIGN, VEHICLES, build_mjcf, max_rotor_thrust, rotor_positions,
+from sitl.mjcf import (ROTOR_YAW_SIGN, VEHICLES, Physics, max_rotor_thrust, rotor_positions,
                        vehicle_collision_shapes, vehicle_inertia)
 from sitl.position_controller import PositionController
 from sitl.target_motion import KinematicTarget, make_target_motion
@@ -94,15 +93,13 @@ class World:
         self.seed = int(seed)
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.vehicle_names: tuple[str, ...] = VEHICLES
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(cfg))
-        self.data = mujoco.MjData(self.model)
-        m, d = self.model, self.data
-        self.dt = float(m.opt.timestep)
+        self.physics = ph = Physics(cfg)
+        self.dt = ph.timestep
         self.time_s = 0.0
         self._steps = 0
         self._g = cfg.world.gravity
-        self._chaser_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chaser")
-        self._target_mocap = int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target")])
+        self._chaser_body = ph.body_id("chaser")
+        self._target_mocap = ph.mocap_index("target")
         self._fc = _ChaserFC(cfg)
         yaw = math.radians(cfg.scenario.yaw_deg)
         self._target_quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
@@ -113,20 +110,20 @@ class World:
         self.wind = RandomWalkWind(cfg.wind, self.dt, self.make_rng(STREAM_WIND))
         bottom = max(s.size[-1] - s.pos[2] for s in vehicle_collision_shapes(cfg, "target"))
         self.target = KinematicTarget(cfg, make_target_motion(cfg), self.make_rng(STREAM_TARGET), bottom)
-        self._capture = CaptureMonitor(cfg, m)
-        self._contacts = ContactMonitor(cfg, m)
+        self._capture = CaptureMonitor(cfg, ph)
+        self._contacts = ContactMonitor(cfg, ph)
         self._drag_k = self._fc.mass * cfg.wind.drag_per_mass
         self._landed_speed = cfg.sitl.position.landed_speed
         self._landed_time = cfg.sitl.position.landed_time_s
 
         # boot airborne at the start pose, armed, in Hold, rotors already at hover thrust
         hover_rotor = self._fc.hover * self._fc.mass * self._fc.amax / 4.0
-        d.ctrl[:] = hover_rotor
-        if m.na:
-            d.act[:] = hover_rotor
-        d.mocap_pos[self._target_mocap] = self.target.position
-        d.mocap_quat[self._target_mocap] = self._target_quat
-        mujoco.mj_forward(m, d)
+        ph.ctrl[:] = hover_rotor
+        if ph.act.size:
+            ph.act[:] = hover_rotor
+        ph.mocap_pos[self._target_mocap] = self.target.position
+        ph.mocap_quat[self._target_mocap] = self._target_quat
+        ph.forward()
         self._read_state()
 
         self.truth_log = TruthLog(self.vehicle_names)
@@ -258,8 +255,8 @@ class World:
         self._check_name(name)
         if name == "chaser":
             fc = self._fc
-            thrust = float(self.data.actuator_force[:4].sum()) / (fc.mass * fc.amax)
-            return VehicleTruth(self.time_s, np.array(self._p), np.array(self._v), self.data.qacc[0:3].copy(),
+            thrust = float(self.physics.actuator_force[:4].sum()) / (fc.mass * fc.amax)
+            return VehicleTruth(self.time_s, np.array(self._p), np.array(self._v), self.physics.qacc[0:3].copy(),
                                 np.array(self._q), np.array(self._w), thrust, fc.landed)
         t = self.target
         a = t.acceleration
@@ -278,26 +275,26 @@ class World:
             self._step_once()
 
     def _read_state(self) -> None:
-        qpos = self.data.qpos.tolist()
-        qvel = self.data.qvel.tolist()
+        qpos = self.physics.qpos.tolist()
+        qvel = self.physics.qvel.tolist()
         self._p = qpos[0:3]
         self._q = qpos[3:7]
         self._v = qvel[0:3]
         self._w = qvel[3:6]
 
     def _step_once(self) -> None:
-        m, d, fc = self.model, self.data, self._fc
+        ph, fc = self.physics, self._fc
         wind = self.wind
         wind.step()
         wx, wy, wz = wind.wx, wind.wy, wind.wz
         target = self.target
         target.step(wx, wy, wz)
-        d.mocap_pos[self._target_mocap] = target.position
+        ph.mocap_pos[self._target_mocap] = target.position
 
         # chaser flight controller
         p, v = self._p, self._v
         if not fc.armed or fc.mode == IDLE or (fc.mode == LAND and fc.landed):
-            d.ctrl[:] = 0.0
+            ph.ctrl[:] = 0.0
         else:
             if fc.mode == ATTITUDE:
                 q_sp, thrust = fc.q_sp, fc.thrust_sp
@@ -305,11 +302,11 @@ class World:
                 q_sp, thrust = fc.pos.update(p, v, fc.hold_pos, fc.yaw, descend=fc.mode == LAND)
             on_ground = self._contacts.chaser_on_ground
             tx, ty, tz = fc.att.update(self._q, self._w, q_sp, integrate=not on_ground)
-            d.ctrl[:] = fc.mixer.mix(thrust * fc.mass * fc.amax, tx, ty, tz)
+            ph.ctrl[:] = fc.mixer.mix(thrust * fc.mass * fc.amax, tx, ty, tz)
         k = self._drag_k
-        d.xfrc_applied[self._chaser_body, 0:3] = (k * (wx - v[0]), k * (wy - v[1]), k * (wz - v[2]))
+        ph.xfrc_applied[self._chaser_body, 0:3] = (k * (wx - v[0]), k * (wy - v[1]), k * (wz - v[2]))
 
-        mujoco.mj_step(m, d)
+        ph.step()
         self._steps += 1
         self.time_s = self._steps * self.dt
         self._read_state()
@@ -323,14 +320,14 @@ class World:
         cap = self._capture
         if not cap.captured and cap.check(t, self._p, self._v, self._q, self._w, target.position,
                                           target.velocity, self._target_quat):
-            cap.latch(self.model, self.data, self._p, self._q, target.position, self._target_quat)
+            cap.latch(self.physics, self._p, self._q, target.position, self._target_quat)
             text = f"docking capture at t={t:.3f} s (|dp|={cap.last_dp:.3f} m, |dv|={cap.last_dv:.3f} m/s)"
             self._events.append(WorldEvent(t, "capture", text))
             self.truth_log.record_event(t, "capture", text)
             self.truth_log.capture_time_s = t
             log.info(text)
         new = self._contacts.update(
-            t, self.data, target.position, cap.captured,
+            t, target.position, cap.captured,
             chaser_ground_ok=fc.mode == LAND or fc.landed,
             target_ground_ok=target.behaviour in ("land", "landed"),
         )
@@ -363,8 +360,8 @@ class World:
             self.truth_log.record_event(t, "landed", text)
 
     def _sample_truth(self) -> None:
-        fc, target, d = self._fc, self.target, self.data
-        bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        fc, target, ph = self._fc, self.target, self.physics
+        bad = ph.instability_count()
         if bad != self._bad_qacc:
             # MuJoCo resets the state when the dynamics blow up; never let that pass silently
             self._bad_qacc = bad
@@ -373,11 +370,11 @@ class World:
             self.truth_log.record_event(self.time_s, "instability", text)
             log.error(text)
         w = self.wind
-        thrust_c = float(d.actuator_force[:4].sum()) / (fc.mass * fc.amax)
+        thrust_c = float(ph.actuator_force[:4].sum()) / (fc.mass * fc.amax)
         ta = target.acceleration
         thrust_t = 0.0 if target.behaviour in ("fall", "landed") else math.sqrt(
             ta[0] ** 2 + ta[1] ** 2 + (ta[2] + self._g) ** 2) / self._target_amax
-        row = (self.time_s, w.wx, w.wy, w.wz, *self._p, *self._v, *d.qacc[0:3].tolist(), *self._q, *self._w,
+        row = (self.time_s, w.wx, w.wy, w.wz, *self._p, *self._v, *ph.qacc[0:3].tolist(), *self._q, *self._w,
                thrust_c, *target.position, *target.velocity, *ta, *self._target_quat, 0.0, 0.0, 0.0, thrust_t)
         self.truth_log.sample(row, (fc.landed, target.landed))
 

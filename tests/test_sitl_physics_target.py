@@ -27,7 +27,7 @@ def test_constant_velocity_target_without_disturbance_moves_exactly_at_table_one
     t = world.truth("target")
     assert np.allclose(t.velocity, [0.15, 0.10, 0.0])
     assert np.allclose(t.position, np.array(cfg.scenario.target_start) + 2.0 * np.array([0.15, 0.10, 0.0]))
-    assert np.allclose(world.data.mocap_pos[0], t.position)       # the MuJoCo body is where we say
+    assert np.allclose(world.physics.mocap_pos[0], t.position)       # the MuJoCo body is where we say
 
 
 def test_reported_target_velocity_is_the_rate_its_body_moves():
