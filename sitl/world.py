@@ -321,7 +321,8 @@ class World:
         if not cap.captured and cap.check(t, self._p, self._v, self._q, self._w, target.position,
                                           target.velocity, self._target_quat):
             cap.latch(self.physics, self._p, self._q, target.position, self._target_quat)
-            text = f"docking capture at t={t:.3f} s (|dp|={cap.last_dp:.3f} m, |dv|={cap.last_dv:.3f} m/s)"
+            # STATUSTEXT carries 50 characters; the companion watches for "captured" (mission.capture_text)
+            text = f"Docking captured t={t:.3f} dp={cap.last_dp:.3f} dv={cap.last_dv:.3f}"
             self._events.append(WorldEvent(t, "capture", text))
             self.truth_log.record_event(t, "capture", text)
             self.truth_log.capture_time_s = t
@@ -332,7 +333,7 @@ class World:
             target_ground_ok=target.behaviour in ("land", "landed"),
         )
         for col in new:
-            text = f"collision {col.geom1} / {col.geom2} at t={t:.3f} s"
+            text = f"Collision {col.geom1}/{col.geom2} t={t:.3f}"
             self._events.append(WorldEvent(t, "collision", text))
             self.truth_log.record_event(t, "collision", text)
             self.truth_log.record_collision(t, col.geom1, col.geom2, col.vehicle)
@@ -355,7 +356,7 @@ class World:
                 fc.landed = False
         if not fc.landed and fc.landed_timer >= self._landed_time:
             fc.landed = True
-            text = f"chaser landed at t={t:.3f} s"
+            text = f"chaser landed t={t:.3f}"
             self._events.append(WorldEvent(t, "landed", text))
             self.truth_log.record_event(t, "landed", text)
 
@@ -365,7 +366,7 @@ class World:
         if bad != self._bad_qacc:
             # MuJoCo resets the state when the dynamics blow up; never let that pass silently
             self._bad_qacc = bad
-            text = f"physics instability: MuJoCo reset the state at t={self.time_s:.3f} s"
+            text = f"Physics unstable: state reset t={self.time_s:.3f}"
             self._events.append(WorldEvent(self.time_s, "note", text))
             self.truth_log.record_event(self.time_s, "instability", text)
             log.error(text)

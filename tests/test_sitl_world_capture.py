@@ -60,6 +60,8 @@ def test_descending_onto_the_target_interface_latches_capture_and_the_weld_holds
     assert world.collisions == []
     events = world.pop_events()
     assert [e.kind for e in events] == ["capture"]
+    # announced by STATUSTEXT (50 characters) and recognised by the companion's mission.capture_text
+    assert len(events[0].text) <= 50 and cfg.mission["capture_text"].lower() in events[0].text.lower()
     assert world.pop_events() == []
     # the weld holds: the chaser keeps its pose relative to the moving target while still commanding hover
     rel0 = world.truth("chaser").position - world.truth("target").position
@@ -96,7 +98,8 @@ def test_flying_into_the_target_side_counts_a_collision_and_no_capture():
     assert col.geom1.startswith(("chaser_", "target_")) and col.geom2.startswith(("chaser_", "target_"))
     assert {col.geom1.split("_")[0], col.geom2.split("_")[0]} == {"chaser", "target"}
     assert not world.captured
-    assert any(e.kind == "collision" for e in world.pop_events())
+    events = [e for e in world.pop_events() if e.kind == "collision"]
+    assert events and all(len(e.text) <= 50 for e in events)
 
 
 def test_flying_into_the_obstacle_counts_a_collision():
