@@ -10,7 +10,7 @@ from pathlib import Path
 from offboard.companion import ChaserCompanion
 from offboard.config import OffboardConfig
 from offboard.planner import Planner
-from offboard.process import emit
+from offboard.process import HealthFile, emit
 from offboard.run_log import RunLog
 from offboard.sim_time_logging import VehicleClock
 from offboard.target_feed import TargetFeed
@@ -31,6 +31,7 @@ def run_chaser(
     max_wall_s: float | None = None,
     progress_period_s: float = 0.2,
     vehicle_clock: VehicleClock | None = None,
+    health: HealthFile | None = None,
 ) -> dict[str, object]:
     """Fly until stopped (or captured + `exit_after_capture_s`); returns the loop's summary."""
     run_log = RunLog(None if run_dir is None else run_dir / "offboard.jsonl")
@@ -55,6 +56,8 @@ def run_chaser(
         while not stop.is_set():
             companion.step()
             now = time.monotonic()
+            if health is not None:
+                health.beat(now)
             if now - last_progress >= progress_period_s:
                 emit("PROGRESS", companion.progress())
                 last_progress = now

@@ -41,6 +41,23 @@ def _json_default(value: Any) -> Any:
         return str(value)
 
 
+class HealthFile:
+    """Touched about once a second by a process's main loop: container health checks read its age."""
+
+    def __init__(self, path: Path | None, period_s: float = 1.0) -> None:
+        self.path = path
+        self.period_s = period_s
+        self._last = -1e9
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+
+    def beat(self, now: float) -> None:
+        if self.path is None or now - self._last < self.period_s:
+            return
+        self._last = now
+        self.path.touch()
+
+
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="TOML config (default: configs/paper.toml)")
     parser.add_argument("--run-dir", type=Path, default=None, help="folder for this process's logs")
@@ -48,6 +65,7 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zenoh-connect", action="append", default=None, help="Zenoh endpoint to connect to")
     parser.add_argument("--zenoh-mode", choices=("peer", "client"), default=None)
     parser.add_argument("--log-level", default="INFO")
+    parser.add_argument("--health-file", type=Path, default=None, help="touched every second while the loop runs")
 
 
 def load_config_from_args(args: argparse.Namespace, overrides: dict[str, Any] | None = None) -> OffboardConfig:

@@ -69,6 +69,7 @@ def run_target(
     name: str = "target",
     target_system: int | None = None,
     vehicle_clock=None,
+    health=None,
 ) -> dict[str, object]:
     link = VehicleLink(
         connection,
@@ -87,6 +88,8 @@ def run_target(
         rates_requested = False
         while not stop.is_set():
             now = time.monotonic()
+            if health is not None:
+                health.beat(now)
             if now - last_heartbeat >= 1.0:
                 link.send_heartbeat()
                 last_heartbeat = now

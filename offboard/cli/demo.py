@@ -13,13 +13,18 @@ from pathlib import Path
 from offboard.process import DEFAULT_CONFIG, install_stop_handlers
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dock-demo", description=__doc__)
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="scenario config (default: the paper's static scenario)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--speed-factor", type=float, default=1.0, help="SITL speed factor (like PX4_SIM_SPEED_FACTOR)")
     parser.add_argument("--run-dir", type=Path, default=None, help="run folder (default: runs/demo-<time>)")
     parser.add_argument("--quiet", action="store_true", help="no live progress line")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     stop = install_stop_handlers()

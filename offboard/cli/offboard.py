@@ -6,10 +6,10 @@ import argparse
 import json
 import logging
 
-from offboard.process import add_common_arguments, emit, install_stop_handlers, load_config_from_args
+from offboard.process import HealthFile, add_common_arguments, emit, install_stop_handlers, load_config_from_args
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dock-offboard", description=__doc__)
     add_common_arguments(parser)
     parser.add_argument("--connection", default=None, help="pymavlink connection string (default: config link.connection)")
@@ -17,6 +17,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--exit-after-capture", type=float, default=None, metavar="S",
                         help="exit S seconds (wall) after the capture is reported")
     parser.add_argument("--max-wall", type=float, default=None, metavar="S", help="give up after S seconds (wall)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     stop = install_stop_handlers()
     cfg = load_config_from_args(args)
@@ -35,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
         exit_after_capture_s=args.exit_after_capture,
         max_wall_s=args.max_wall,
         vehicle_clock=clock,
+        health=HealthFile(args.health_file),
     )
     emit("RESULT", summary)
     if args.run_dir is not None:

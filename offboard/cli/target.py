@@ -5,16 +5,21 @@ from __future__ import annotations
 import argparse
 import logging
 
-from offboard.process import add_common_arguments, emit, install_stop_handlers, load_config_from_args
+from offboard.process import HealthFile, add_common_arguments, emit, install_stop_handlers, load_config_from_args
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dock-target", description=__doc__)
     add_common_arguments(parser)
     parser.add_argument("--connection", default="udpin:127.0.0.1:14541",
                         help="pymavlink connection string to the target's autopilot (default: udpin:127.0.0.1:14541)")
     parser.add_argument("--name", default="target", help="vehicle name in the Zenoh key expressions")
     parser.add_argument("--sysid", type=int, default=None, help="the target autopilot's MAVLink system id")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     stop = install_stop_handlers()
     cfg = load_config_from_args(args)
@@ -25,7 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     clock = VehicleClock()
     configure_logging(clock, getattr(logging, args.log_level.upper(), logging.INFO))
     emit("READY", {"name": args.name, "connection": args.connection, "zenoh_listen": cfg.zenoh.listen})
-    summary = run_target(cfg, args.connection, stop, name=args.name, target_system=args.sysid, vehicle_clock=clock)
+    summary = run_target(cfg, args.connection, stop, name=args.name, target_system=args.sysid, vehicle_clock=clock,
+                         health=HealthFile(args.health_file))
     emit("RESULT", summary)
     return 0
 
