@@ -135,7 +135,7 @@ class PlannerConfig(_Strict):
 class EstimatorConfig(_Strict):
     chaser_process_cov: Vec3
     position_noise_std: float = Field(gt=0)
-    target_model: Literal["cv", "ca"]
+    target_model: Literal["cv", "ca", "imm"]  # constant velocity, constant acceleration, IMM of both
     target_process_accel_std: float = Field(gt=0)
 
 

@@ -89,11 +89,11 @@ def test_target_filter_drops_old_and_non_finite_samples():
 
 def test_target_filter_unknown_model_is_an_error():
     class Bad:
-        target_model = "imm"
+        target_model = "singer"
         target_process_accel_std = 0.1
         position_noise_std = 0.02
 
-    with pytest.raises(ValueError, match="imm"):
+    with pytest.raises(ValueError, match="singer"):
         TargetFilter(Bad())
 
 
@@ -219,3 +219,56 @@ def test_chaser_filter_with_velocity_measurements_converges_faster():
             f.update(p + rng.normal(0.0, 0.02, 3), v + rng.normal(0.0, 0.02, 3) if use_velocity else None)
         errs[use_velocity] = float(np.linalg.norm(f.disturbance - w))
     assert errs[True] < 0.1 and errs[True] < errs[False]
+
+
+def run_manoeuvre(model: str, seed: int, seconds: float = 4.0):
+    """CV target that accelerates at 0.5 m/s^2 along x between 2 s and 3 s; velocity errors after 2 s."""
+    f = TargetFilter(EST.model_copy(update={"target_model": model}))
+    rng = np.random.default_rng(seed)
+    p, v = np.asarray(CFG.scenario.target_start, dtype=float), np.asarray(CFG.scenario.target_velocity)
+    dt = 1.0 / RATE_HZ
+    errs, ca_prob = [], []
+    for k in range(int(seconds * RATE_HZ) + 1):
+        t = k * dt
+        f.update(p + rng.normal(0.0, EST.position_noise_std, 3), None, t)
+        if t >= 2.0:
+            errs.append(float(np.linalg.norm(f.state()[1] - v)))
+            ca_prob.append(float(f.mode_probabilities[-1]))
+        a = np.array([0.5, 0.0, 0.0]) if 2.0 <= t < 3.0 else np.zeros(3)
+        p = p + v * dt + 0.5 * a * dt * dt
+        v = v + a * dt
+    return f, np.array(errs), np.array(ca_prob)
+
+
+def test_imm_follows_a_manoeuvre_better_than_cv_and_believes_in_ca_during_it():
+    cv_peaks, imm_peaks = [], []
+    for seed in range(5):
+        _, e_cv, _ = run_manoeuvre("cv", seed)
+        f, e_imm, ca = run_manoeuvre("imm", seed)
+        cv_peaks.append(e_cv.max())
+        imm_peaks.append(e_imm.max())
+        assert ca[: int(0.1 * RATE_HZ)].mean() < 0.5  # steady before: mostly CV
+        assert ca[int(0.4 * RATE_HZ): int(1.0 * RATE_HZ)].max() > 0.5  # accelerating: CA takes over
+        assert e_imm[-1] < 0.05  # steady again at the end
+        assert f.counters.reinitialised == 0
+    assert np.mean(imm_peaks) < 0.6 * np.mean(cv_peaks)
+
+
+def test_imm_on_a_steady_target_stays_close_to_the_cv_accuracy():
+    errors = []
+    for seed in range(20):
+        f = TargetFilter(EST.model_copy(update={"target_model": "imm"}))
+        t, meas, _, truth_v = simulate_target(seed, CFG.scenario.target_velocity, 2.0)
+        for ti, zi in zip(t, meas):
+            f.update(zi, None, float(ti))
+        errors.append(float(np.linalg.norm(f.state()[1] - truth_v[-1])))
+    assert np.mean(errors) < 0.03 and max(errors) < 0.05
+
+
+def test_lost_cv_filter_restarts_from_a_line_through_the_rejected_samples():
+    f, errs, _ = run_manoeuvre("cv", 0)
+    # the 0.5 m/s^2 manoeuvre is far outside the CV model's 0.02 m/s^2: the gate loses it once, and the restart
+    # takes its velocity from the rejected samples instead of from zero
+    assert f.counters.reinitialised >= 1
+    assert errs.max() < 0.6
+    assert errs[-1] < 0.05

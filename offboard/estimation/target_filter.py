@@ -7,20 +7,28 @@ Models (``estimator.target_model``):
   white-noise-acceleration model, exact for any dt, so the filter does not depend on the sample rate).
 - ``"ca"`` constant acceleration, state [p, v, a] (9), driven by white jerk of the same intensity number
   (m^2/s^5). The prediction then curves; it suits accelerating targets and is noisier for steady ones.
+- ``"imm"`` filterpy's interacting multiple model estimator over the two: a CV model (acceleration states held
+  at zero) and a CA model with a stronger jerk (``imm_jerk_std``), Markov switching probability
+  ``imm_switch_probability`` per update. Steady targets get the CV filter's smoothness, manoeuvres the CA's
+  responsiveness; ``mode_probabilities`` says which one it believes.
 
 Measurements: position (``estimator.position_noise_std``) and, when the sample carries it, velocity (the
 target autopilot's own estimate, LOCAL_POSITION_NED vx/vy/vz; noise defaults to the same number in m/s).
 Each update carries the sample's vehicle time: the filter predicts to it first, and a sample not newer than
-the last one is dropped and counted. Position innovations are NIS-gated (gating.py).
+the last one is dropped and counted. Position innovations are NIS-gated (gating.py); when the gate has
+rejected ``max_consecutive_rejects`` samples in a row (a manoeuvre far outside the model, or a jump) the filter
+restarts from the newest sample with the velocity of a straight-line fit through the rejected ones (and that
+fit's variance), and reports ``diverging`` until a window of normal updates has passed.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
+from filterpy.kalman import IMMEstimator, KalmanFilter
 
 from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonitor
 
@@ -45,6 +53,18 @@ def _ca_blocks(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     return f, qq
 
 
+def _cv_in_ca_blocks(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """The CV model in the 9-state layout of the IMM: acceleration reset to zero each step (tiny variance keeps
+    the covariance positive definite for the mixing)."""
+    f2, q2 = _cv_blocks(dt, q)
+    f = np.zeros((3, 3))
+    f[:2, :2] = f2
+    qq = np.zeros((3, 3))
+    qq[:2, :2] = q2
+    qq[2, 2] = 1e-8
+    return f, qq
+
+
 class TargetFilter:
     def __init__(
         self,
@@ -53,14 +73,22 @@ class TargetFilter:
         initial_velocity_std: float = 1.0,
         initial_accel_std: float = 1.0,
         velocity_noise_std: float | None = None,
+        imm_jerk_std: float = 0.5,
+        imm_switch_probability: float = 0.01,
     ) -> None:
         """``cfg`` is the ``EstimatorConfig`` (target_model, target_process_accel_std, position_noise_std)."""
         self.model: str = str(cfg.target_model)  # type: ignore[attr-defined]
-        if self.model not in ("cv", "ca"):
-            raise ValueError(f"TargetFilter: unknown target_model {self.model!r} (expected 'cv' or 'ca')")
+        if self.model not in ("cv", "ca", "imm"):
+            raise ValueError(f"TargetFilter: unknown target_model {self.model!r} (expected 'cv', 'ca' or 'imm')")
         self._order = 2 if self.model == "cv" else 3  # derivatives per axis in the state
-        self._blocks = _cv_blocks if self.model == "cv" else _ca_blocks
         self._q = float(cfg.target_process_accel_std) ** 2  # type: ignore[attr-defined]
+        # (block function, noise intensity) per model; one entry except for the IMM
+        if self.model == "cv":
+            self._models = [(_cv_blocks, self._q)]
+        elif self.model == "ca":
+            self._models = [(_ca_blocks, self._q)]
+        else:
+            self._models = [(_cv_in_ca_blocks, self._q), (_ca_blocks, float(imm_jerk_std) ** 2)]
         r_p = float(cfg.position_noise_std) ** 2  # type: ignore[attr-defined]
         r_v = (float(cfg.position_noise_std) if velocity_noise_std is None else velocity_noise_std) ** 2  # type: ignore[attr-defined]
         n = 3 * self._order
@@ -70,53 +98,79 @@ class TargetFilter:
         self._r_p = np.eye(3) * r_p
         self._r_pv = np.diag([r_p] * 3 + [r_v] * 3)
         self._p0 = np.diag(np.repeat([r_p, initial_velocity_std**2, initial_accel_std**2][: self._order], 3))
-        self._kf = KalmanFilter(dim_x=n, dim_z=3)
-        self._kf.H = self._h_p
-        self._kf.R = self._r_p
+        self._filters = [KalmanFilter(dim_x=n, dim_z=3) for _ in self._models]
+        self._kf = self._filters[0]
+        self._imm: IMMEstimator | None = None
+        self._switch = float(imm_switch_probability)
         self.monitor = NisMonitor(3, gating)
         self.counters = FilterCounters()
         self.initialised = False
         self.time_s: float | None = None
-        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._cache: dict[float, list[tuple[np.ndarray, np.ndarray]]] = {}
+        # the samples rejected in a row: if the filter is lost, it restarts from a line fitted through them
+        self._rejected: deque[tuple[float, np.ndarray]] = deque(maxlen=gating.max_consecutive_rejects)
 
     # ---- state -----------------------------------------------------------------------------------------------
     def reset(self) -> None:
         self.initialised = False
         self.time_s = None
         self.monitor.reset()
+        self._rejected.clear()
 
-    def _initialise(self, position: np.ndarray, velocity: np.ndarray | None, t: float) -> None:
+    def _initialise(self, position: np.ndarray, velocity: np.ndarray | None, t: float,
+                    velocity_var: float | None = None) -> None:
         x = np.zeros(3 * self._order)
         x[0:3] = position
         if velocity is not None:
             x[3:6] = velocity
-        self._kf.x = x.reshape(-1, 1)
-        self._kf.P = self._p0.copy()
+        p0 = self._p0.copy()
+        if velocity_var is not None:
+            p0[3:6, 3:6] = np.eye(3) * velocity_var
+        for f in self._filters:
+            f.x = x.reshape(-1, 1).copy()
+            f.P = p0.copy()
+        if self.model == "imm":
+            p = self._switch
+            self._imm = IMMEstimator(self._filters, np.array([0.9, 0.1]), np.array([[1 - p, p], [p, 1 - p]]))
         self.time_s = t
         self.initialised = True
 
+    @property
+    def _est(self):
+        """What holds the combined estimate: the single filter, or the IMM's mixture."""
+        return self._imm if self._imm is not None else self._kf
+
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """(position, velocity) at the time of the last update (ENU)."""
-        return self._kf.x[0:3, 0].copy(), self._kf.x[3:6, 0].copy()
+        x = self._est.x
+        return x[0:3, 0].copy(), x[3:6, 0].copy()
 
     @property
     def acceleration(self) -> np.ndarray:
-        return self._kf.x[6:9, 0].copy() if self._order == 3 else np.zeros(3)
+        return self._est.x[6:9, 0].copy() if self._order == 3 else np.zeros(3)
 
     @property
     def covariance(self) -> np.ndarray:
-        return self._kf.P.copy()
+        return self._est.P.copy()
+
+    @property
+    def mode_probabilities(self) -> np.ndarray:
+        """IMM: probabilities of (CV, CA); single-model filters: [1.0]."""
+        return self._imm.mu.copy() if self._imm is not None else np.array([1.0])
 
     @property
     def diverging(self) -> bool:
         return self.monitor.diverging
 
-    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def _transition(self, dt: float) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(F, Q) per model for a step of dt."""
         key = round(dt, 9)
         got = self._cache.get(key)
         if got is None:
-            f, q = self._blocks(dt, self._q)
-            got = (np.kron(f, np.eye(3)), np.kron(q, np.eye(3)))
+            got = []
+            for blocks, q in self._models:
+                f, qq = blocks(dt, q)
+                got.append((np.kron(f, np.eye(3)), np.kron(qq, np.eye(3))))
             if len(self._cache) > 256:  # irregular sample spacing: keep the cache bounded
                 self._cache.clear()
             self._cache[key] = got
@@ -140,26 +194,56 @@ class TargetFilter:
         if dt <= 0.0:
             self.counters.out_of_order += 1
             return False
-        F, Q = self._transition(dt)
-        self._kf.predict(F=F, Q=Q)
+        for f, (F, Q) in zip(self._filters, self._transition(dt)):
+            f.F, f.Q = F, Q
+        if self._imm is not None:
+            self._imm.predict()
+        else:
+            self._kf.predict()
         self.time_s = t
-        y = z.reshape(3, 1) - self._kf.x[0:3]
-        s = self._kf.P[0:3, 0:3] + self._r_p
+        y = z.reshape(3, 1) - self._est.x[0:3]
+        s = self._est.P[0:3, 0:3] + self._r_p
         nis = float((y.T @ np.linalg.solve(s, y))[0, 0])
         if not self.monitor.check(nis):
             self.counters.gated += 1
+            self._rejected.append((t, z))
             if self.monitor.lost:
+                v_var = None
+                if v is None:
+                    v, v_var = self._fit_velocity()
                 log.warning("target filter lost the target (NIS %.1f): re-initialising", nis)
-                self._initialise(z, v, t)
+                self._initialise(z, v, t, v_var)
                 self.monitor.recovered()
+                self._rejected.clear()
                 self.counters.reinitialised += 1
             return False
+        self._rejected.clear()
         if v is None:
-            self._kf.update(z.reshape(3, 1), R=self._r_p, H=self._h_p)
+            zz, H, R = z.reshape(3, 1), self._h_p, self._r_p
         else:
-            self._kf.update(np.concatenate([z, v]).reshape(6, 1), R=self._r_pv, H=self._h_pv)
+            zz, H, R = np.concatenate([z, v]).reshape(6, 1), self._h_pv, self._r_pv
+        for f in self._filters:
+            # the IMM calls each filter's update(z) with the filter's own H/R, so set them per call
+            f.H, f.R, f.dim_z = H, R, H.shape[0]
+        if self._imm is not None:
+            self._imm.update(zz)
+        else:
+            self._kf.update(zz)
         self.counters.updates += 1
         return True
+
+    def _fit_velocity(self) -> tuple[np.ndarray | None, float | None]:
+        """Least-squares velocity through the rejected samples and its variance (None if too few)."""
+        if len(self._rejected) < 3:
+            return None, None
+        ts = np.array([t for t, _ in self._rejected])
+        zs = np.array([z for _, z in self._rejected])
+        tc = ts - ts.mean()
+        denom = float(tc @ tc)
+        if denom <= 0.0:
+            return None, None
+        # slope variance of a straight-line fit; doubled because the target was manoeuvring, not on a line
+        return (tc @ (zs - zs.mean(axis=0))) / denom, 2.0 * float(self._r_p[0, 0]) / denom
 
     def predict_trajectory(self, t0: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Predicted (positions (n+1, 3), velocities (n+1, 3)) at t0, t0 + dt, ..., t0 + n dt (closed form).
