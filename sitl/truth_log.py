@@ -4,7 +4,8 @@ all arrays are plain numeric or fixed-width unicode, no pickles). Deterministic:
 
 Per vehicle ``<name>`` the sampled arrays are ``<name>_pos``/``_vel``/``_acc`` (N, 3) world ENU,
 ``<name>_quat`` (N, 4) w,x,y,z body FLU -> ENU, ``<name>_rates`` (N, 3) FLU, ``<name>_thrust`` (N,) normalised,
-``<name>_landed`` (N,) bool; ``t`` (N,) s and ``wind`` (N, 3) m/s are shared.
+``<name>_landed`` (N,) bool; ``t`` (N,) s and ``wind`` (N, 3) m/s are shared; ``dock_dp`` / ``dock_dv`` (N, 3) are
+the chaser's docking interface minus the target's (position, velocity: what the capture check tests).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 PAYLOAD_WIDTH = 8     # command payloads are stored NaN-padded to this many floats
 _PER_VEHICLE = 17     # pos 3, vel 3, acc 3, quat 4, rates 3, thrust 1 (+ landed kept separately)
+_DOCK = 6             # dock_dp 3, dock_dv 3 at the end of each row
 _CHUNK = 4096         # samples are stored in preallocated float chunks: ~8x less memory than tuples, long runs
 
 
@@ -26,7 +28,7 @@ def _strings(values: list[str]) -> np.ndarray:
 class TruthLog:
     def __init__(self, vehicle_names: tuple[str, ...]) -> None:
         self.vehicle_names = vehicle_names
-        self._width = 4 + _PER_VEHICLE * len(vehicle_names)
+        self._width = 4 + _PER_VEHICLE * len(vehicle_names) + _DOCK
         self._chunks: list[np.ndarray] = []
         self._landed_chunks: list[np.ndarray] = []
         self._fill = _CHUNK
@@ -38,7 +40,7 @@ class TruthLog:
         self.capture_time_s: float | None = None
 
     def sample(self, row: tuple[float, ...], landed: tuple[bool, ...]) -> None:
-        """``row`` = (t, wind xyz, then per vehicle pos, vel, acc, quat, rates, thrust)."""
+        """``row`` = (t, wind xyz, per vehicle pos, vel, acc, quat, rates, thrust, then dock dp xyz, dv xyz)."""
         if self._fill == _CHUNK:
             self._chunks.append(np.empty((_CHUNK, self._width)))
             self._landed_chunks.append(np.empty((_CHUNK, len(self.vehicle_names)), dtype=bool))
@@ -85,6 +87,8 @@ class TruthLog:
             out[f"{name}_rates"] = data[:, base + 13:base + 16]
             out[f"{name}_thrust"] = data[:, base + 16]
             out[f"{name}_landed"] = landed[:, i]
+        out["dock_dp"] = data[:, self._width - _DOCK:self._width - 3]
+        out["dock_dv"] = data[:, self._width - 3:]
         payload = np.full((len(self._commands), PAYLOAD_WIDTH), np.nan)
         for row, (_, _, _, vals) in enumerate(self._commands):
             payload[row, :len(vals)] = vals

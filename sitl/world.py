@@ -375,8 +375,11 @@ class World:
         ta = target.acceleration
         thrust_t = 0.0 if target.behaviour in ("fall", "landed") else math.sqrt(
             ta[0] ** 2 + ta[1] ** 2 + (ta[2] + self._g) ** 2) / self._target_amax
+        ic, ivc, it, ivt = self._capture.interface_states(self._p, self._v, self._q, self._w, target.position,
+                                                          target.velocity, self._target_quat)
         row = (self.time_s, w.wx, w.wy, w.wz, *self._p, *self._v, *ph.qacc[0:3].tolist(), *self._q, *self._w,
-               thrust_c, *target.position, *target.velocity, *ta, *self._target_quat, 0.0, 0.0, 0.0, thrust_t)
+               thrust_c, *target.position, *target.velocity, *ta, *self._target_quat, 0.0, 0.0, 0.0, thrust_t,
+               ic[0] - it[0], ic[1] - it[1], ic[2] - it[2], ivc[0] - ivt[0], ivc[1] - ivt[1], ivc[2] - ivt[2])
         self.truth_log.sample(row, (fc.landed, target.landed))
 
     # ------------------------------------------------------------------ teardown

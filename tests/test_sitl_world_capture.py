@@ -58,6 +58,12 @@ def test_descending_onto_the_target_interface_latches_capture_and_the_weld_holds
     assert world.captured, "no capture"
     assert world.capture_time_s is not None and world.capture_time_s <= world.time_s
     assert world.collisions == []
+    # the truth log's interface error shows the capture condition being met at the capture sample
+    log = world.truth_log.arrays()
+    k = int(np.searchsorted(log["t"], world.capture_time_s - 1e-9))
+    assert np.linalg.norm(log["dock_dp"][k]) <= cfg.docking.eps_p + 0.005    # first sample after the latch
+    assert np.linalg.norm(log["dock_dv"][k]) <= cfg.docking.eps_v + 0.05
+    assert np.linalg.norm(log["dock_dp"][0]) > 0.5
     events = world.pop_events()
     assert [e.kind for e in events] == ["capture"]
     # announced by STATUSTEXT (50 characters) and recognised by the companion's mission.capture_text
