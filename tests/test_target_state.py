@@ -160,3 +160,37 @@ def test_reset_forgets_sequence_history():
     assert v.accept(make_state(seq=9, t=1.0), 1.0)
     v.reset()
     assert v.accept(make_state(seq=0, t=0.9), 1.0)
+
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+_json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=8),
+    lambda children: st.lists(children, max_size=5) | st.dictionaries(st.text(max_size=12), children, max_size=10),
+    max_leaves=8,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=600))
+def test_decode_of_arbitrary_bytes_only_ever_raises_target_state_error(payload):
+    try:
+        decode(payload)
+    except TargetStateError as exc:
+        assert exc.reason in ("malformed", "wrong_schema", "non_finite")
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.dictionaries(st.sampled_from(sorted(json.loads(encode(make_state())).keys())), _json_values, max_size=9))
+def test_decode_of_arbitrary_json_objects_with_schema_keys_is_safe(over):
+    doc = {**json.loads(encode(make_state())), **over}
+    v = TargetStateValidator(expected_frame="ENU", max_age_s=0.3)
+    try:
+        payload = json.dumps(doc).encode()
+    except (ValueError, TypeError):
+        return
+    got = v.accept_payload(payload, now_vehicle_s=1.0)
+    assert (got is not None) == (v.counters.accepted == 1)
+    if got is not None:
+        assert got.is_finite()

@@ -423,3 +423,31 @@ def test_euler_attitude_and_landed_state_are_decoded(link, autopilot):
     np.testing.assert_allclose(att.quaternion_enu_flu, [1.0, 0.0, 0.0, 0.0], atol=1e-6)
     np.testing.assert_allclose(att.body_rates_flu, [0.1, 0.0, 0.0], atol=1e-7)
     assert link.status.landed_state == 2
+
+
+def test_random_datagrams_never_break_the_link(link, autopilot):
+    connect(link, autopilot)
+    rng = np.random.default_rng(1234)
+    good = autopilot.mav.local_position_ned_encode(900, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0).pack(autopilot.mav)
+    for _ in range(500):
+        kind = rng.integers(3)
+        if kind == 0:
+            payload = rng.bytes(int(rng.integers(1, 300)))
+        elif kind == 1:  # a real frame with a few flipped bytes
+            payload = bytearray(good)
+            for i in rng.integers(0, len(payload), size=int(rng.integers(1, 4))):
+                payload[i] ^= int(rng.integers(1, 256))
+            payload = bytes(payload)
+        else:  # a MAVLink 2 header followed by noise
+            payload = b"\xfd" + rng.bytes(int(rng.integers(1, 280)))
+        autopilot.sock.sendto(payload, autopilot.dest)
+        if rng.random() < 0.05:
+            link.poll()
+    autopilot.mav.send(autopilot.mav.local_position_ned_encode(950, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0))
+    items = until(lambda items: any(isinstance(i, LocalPosition) and i.time_boot_s == 0.95 for i in items),
+                  link, autopilot)
+    assert link.connected
+    assert link.counters.rx_junk + link.counters.rx_truncated + link.counters.rx_other_source > 300
+    for item in items:
+        if isinstance(item, LocalPosition):
+            assert np.all(np.isfinite(item.position_enu)) and np.all(np.isfinite(item.velocity_enu))
