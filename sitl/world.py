@@ -116,8 +116,8 @@ class World:
         self._landed_speed = cfg.sitl.position.landed_speed
         self._landed_time = cfg.sitl.position.landed_time_s
 
-        # boot airborne at the start pose, armed, in Hold, rotors already at hover thrust
-        hover_rotor = self._fc.hover * self._fc.mass * self._fc.amax / 4.0
+        # boot airborne at the start pose, armed, in Hold, rotors already carrying the weight
+        hover_rotor = self._fc.mass * self._g / 4.0
         ph.ctrl[:] = hover_rotor
         if ph.act.size:
             ph.act[:] = hover_rotor
