@@ -60,6 +60,7 @@ class ReducedModel:
     dt: float
     alpha: np.ndarray = field(init=False, repr=False)  # per lag channel, exp(-dt/tau)
     beta: np.ndarray = field(init=False, repr=False)  # step-mean weight of the lag state
+    _kernels: dict = field(init=False, repr=False, compare=False, default_factory=dict)  # rollout kernels by n
 
     def __post_init__(self) -> None:
         tau = np.array([self.tau_rp, self.tau_rp, self.tau_t])
@@ -159,6 +160,18 @@ class ReducedModel:
         Bd[..., S, :] = np.diag(1.0 - self.alpha)
         return Ad, Bd
 
+    def _rollout_kernel(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """alpha^k (n+1, 3) and the lower-triangular lag convolution (n, n, 3), built once per horizon length."""
+        cached = self._kernels.get(n)
+        if cached is None:
+            powers = self.alpha[None, :] ** np.arange(n + 1)[:, None]
+            # s_k = alpha^k s_0 + sum_{j<k} alpha^(k-1-j) (1-alpha) u_j, as a lower-triangular convolution
+            lag = np.arange(n)[:, None] - np.arange(n)[None, :]  # k-1-j for row k-1
+            kernel = np.where((lag >= 0)[:, :, None], self.alpha ** np.maximum(lag, 0)[:, :, None], 0.0)
+            cached = (powers, kernel * (1.0 - self.alpha))
+            self._kernels[n] = cached
+        return cached
+
     def rollout(self, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """States (N+1, 12) from x0 under inputs (N, 3); the lag part in closed form, no Python loop over knots."""
         x0 = np.asarray(x0, float)
@@ -166,12 +179,7 @@ class ReducedModel:
         n = inputs.shape[0]
         X = np.empty((n + 1, NX))
         X[0] = x0
-        k = np.arange(n + 1)
-        powers = self.alpha[None, :] ** k[:, None]  # (n+1, 3)
-        # s_k = alpha^k s_0 + sum_{j<k} alpha^(k-1-j) (1-alpha) u_j, as a lower-triangular convolution
-        lag = np.arange(n)[:, None] - np.arange(n)[None, :]  # k-1-j for row k-1
-        mask = lag >= 0
-        kernel = np.where(mask[:, :, None], self.alpha ** np.maximum(lag, 0)[:, :, None], 0.0) * (1.0 - self.alpha)
+        powers, kernel = self._rollout_kernel(n)
         X[0:, S] = powers * x0[S]
         X[1:, S] += np.einsum("kjc,jc->kc", kernel, inputs)
         acc = self.acceleration(self.step_mean(X[:-1, S], inputs), np.broadcast_to(x0[W], (n, 3)))

@@ -52,6 +52,10 @@ class Planner:
         self.axis = self.scp.axis
         self.cone_rad = math.radians(cfg.docking.cone_half_angle_deg)
         self._cone_latched = False
+        # lateral distance at which the two hulls cannot touch, plus the activation margin of the distance rows
+        self._clear_radius = (max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_c)
+                              + max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_t)
+                              + cfg.planner.collision_activation_margin)
         self._last_good: Plan | None = None
         self.last_result: ScpResult | None = None
 
@@ -95,8 +99,39 @@ class Planner:
     def reference(self, x0: np.ndarray, pos: np.ndarray, vel: np.ndarray, phase: Phase) -> ScpReference:
         dock = pos + self.offset
         cone = self._cone_switch(x0, pos, phase)
-        target_ref = dock if cone else dock - self.cfg.planner.standoff_height * self.axis
+        h = self.cfg.planner.standoff_height
+        if cone:
+            target_ref = dock
+        else:
+            target_ref = dock - h * self.axis + self._detour(x0, pos)
         return ScpReference(position=target_ref, velocity=vel, target=pos, cone_apex=dock, cone_active=cone)
+
+    def _detour(self, x0: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Offset of the standoff reference that makes a chaser below the docking height go around the target.
+
+        The signed-distance rows are linearised at discrete knots: a chaser climbing straight up through the thin
+        target hull would satisfy them at every knot and still pass through between two (and a half-space
+        linearised below the target points down, away from the goal). So while the chaser is less than half the
+        standoff height above the docking point, the reference is moved radially out to ``clear`` from the
+        docking axis: at the chaser's own height while it is inside that radius (step aside), at the standoff
+        height once outside it (climb beside the target). The chaser-target rows stay on as the backstop.
+        """
+        lateral, along = self.geometry(x0[PS], pos[0])
+        h = self.cfg.planner.standoff_height
+        if along >= 0.5 * h:
+            return np.zeros(3)
+        e = x0[PS] - (pos[0] + self.offset)
+        radial = e + along * self.axis
+        norm = float(np.linalg.norm(radial))
+        if norm < 1e-6:  # straight below: any horizontal direction will do; take one normal to the axis
+            radial = np.cross(self.axis, [1.0, 0.0, 0.0])
+            if np.linalg.norm(radial) < 1e-6:
+                radial = np.cross(self.axis, [0.0, 1.0, 0.0])
+            norm = float(np.linalg.norm(radial))
+        out = radial / norm * self._clear_radius
+        if lateral < self._clear_radius - 0.05:
+            return out + (h - along) * self.axis  # replace the standoff height by the chaser's own
+        return out
 
     # ------------------------------------------------------------------ warm start and fallbacks
     def _shifted_last(self, t0: float) -> np.ndarray | None:

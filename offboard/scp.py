@@ -77,7 +77,7 @@ class IterationTiming:
 
 @dataclass(frozen=True)
 class ScpResult:
-    status: str  # status of the last subproblem solve ("Solved", "AlmostSolved", or Clarabel's failure)
+    status: str  # status of the solve whose inputs are adopted, or of the failed solve when none was adopted
     ok: bool  # at least one subproblem solved and its inputs adopted
     inputs: np.ndarray  # (N, 3)
     states: np.ndarray  # (N+1, 12) nonlinear rollout of inputs
@@ -396,6 +396,7 @@ class ScpProblem:
         radius = pc.trust_radius_init
         timings: list[IterationTiming] = []
         status, accepted, solved_any = "NotSolved", 0, False
+        adopted_status = ""  # status of the solve whose inputs are adopted (a later failure does not replace it)
         best: tuple[float, np.ndarray, np.ndarray, float, float] | None = None
         nu_norm = cone_slack = 0.0
         for it in range(iters):
@@ -425,9 +426,11 @@ class ScpProblem:
             cand_nu, cand_sig = float(np.linalg.norm(nu)), float(np.sum(z[self.iSIG]))
             if best is None or J_new < best[0]:
                 best = (J_new, U_new, X_new, cand_nu, cand_sig)
+                best_status = status
             if ratio >= pc.ratio_reject:
                 X, U, J_ref = X_new, U_new, J_new
                 accepted += 1
+                adopted_status = status
                 nu_norm, cone_slack = cand_nu, cand_sig
             if ratio < pc.ratio_shrink:
                 radius = max(pc.trust_radius_min, 0.5 * radius)
@@ -438,6 +441,7 @@ class ScpProblem:
                 break
         if solved_any and accepted == 0 and best is not None:
             J_ref, U, X, nu_norm, cone_slack = best
-        return ScpResult(status=status, ok=solved_any, inputs=U, states=X, iterations=len(timings),
+            adopted_status = best_status
+        return ScpResult(status=adopted_status if solved_any else status, ok=solved_any, inputs=U, states=X, iterations=len(timings),
                          accepted=accepted, virtual_control_norm=nu_norm, cone_slack=cone_slack, cost=J_ref,
                          timings=tuple(timings), collision_s=collision_s)

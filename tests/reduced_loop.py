@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from offboard.collision import ChaserTargetDistance
 from offboard.config import OffboardConfig
 from offboard.model import ReducedModel
 from offboard.planner import Planner
@@ -32,6 +33,7 @@ class LoopResult:
     fallbacks: int
     max_solve_time_s: float
     commands_in_limits: bool
+    min_chaser_target_distance: float  # signed distance of the collision hulls (interfaces excluded), every substep
 
 
 def rk4(model: ReducedModel, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
@@ -61,6 +63,8 @@ def run_reduced_loop(cfg: OffboardConfig, target_velocity: np.ndarray | None = N
     u_lo = np.array([-math.radians(pc.max_tilt_deg)] * 2 + [pc.thrust_min]) - 1e-12
     u_hi = np.array([math.radians(pc.max_tilt_deg)] * 2 + [pc.thrust_max]) + 1e-12
 
+    hulls = ChaserTargetDistance(cfg.vehicles.chaser.arm_length_m, cfg.vehicles.target.arm_length_m, 0.05)
+    min_ct = math.inf
     sub_per_plan = int(round(pc.dt / substep))
     min_obs = math.inf
     cone_since: float | None = None
@@ -90,16 +94,20 @@ def run_reduced_loop(cfg: OffboardConfig, target_velocity: np.ndarray | None = N
             pt = pt0 + ts * vt
             if obstacles.size:
                 min_obs = min(min_obs, float(np.min(np.linalg.norm(obstacles - x[0:3], axis=1))))
+            lin = hulls.linearise((x[0:3] - pt)[None])  # same heading for both: the yaw frame is the world's here
+            if lin.active[0]:
+                min_ct = min(min_ct, float(lin.distance[0]))
             e = (x[0:3] + ci) - (pt + ti)
             dv = x[3:6] - vt
             if cone_since is not None:
                 along = -float(e @ axis)
                 lateral = float(np.linalg.norm(e + along * axis))
                 max_viol = max(max_viol, math.degrees(math.atan2(lateral, along)) - math.degrees(cone))
-            if np.linalg.norm(e) <= cfg.docking.eps_p and np.linalg.norm(dv) <= cfg.docking.eps_v:
+            above = -float(e @ axis) >= 0.0  # the chaser's interface on the approach side of the target's
+            if above and np.linalg.norm(e) <= cfg.docking.eps_p and np.linalg.norm(dv) <= cfg.docking.eps_v:
                 return LoopResult(True, ts, min_obs, cone_since, max(max_viol, 0.0), float(np.linalg.norm(e)),
-                                  float(np.linalg.norm(dv)), plans, planner.fallback_count, max_solve, in_limits)
+                                  float(np.linalg.norm(dv)), plans, planner.fallback_count, max_solve, in_limits, min_ct)
     pt = pt0 + (t + pc.dt) * vt
     e = (x[0:3] + ci) - (pt + ti)
     return LoopResult(False, None, min_obs, cone_since, max(max_viol, 0.0), float(np.linalg.norm(e)),
-                      float(np.linalg.norm(x[3:6] - vt)), plans, planner.fallback_count, max_solve, in_limits)
+                      float(np.linalg.norm(x[3:6] - vt)), plans, planner.fallback_count, max_solve, in_limits, min_ct)

@@ -11,39 +11,40 @@ from reduced_loop import run_reduced_loop
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
 
 
-def check_docking(res, deadline_s: float, clearance: float) -> None:
+def check_docking(res, deadline_s: float, cfg) -> None:
     assert res.docked, res
     assert res.dock_time_s <= deadline_s, res
-    assert res.min_obstacle_distance >= clearance, res
+    assert res.min_obstacle_distance >= cfg.planner.clearance, res
     assert res.cone_active_since_s is not None and res.cone_active_since_s < res.dock_time_s
     assert res.max_cone_violation_deg <= 0.5, res
     assert res.final_position_error <= 0.21 and res.final_velocity_error <= 0.15
     assert res.commands_in_limits and res.fallbacks == 0
+    assert res.min_chaser_target_distance >= cfg.planner.alpha_min, res  # hulls never touch before capture
 
 
 def test_static_target_docks_within_8_s_around_the_obstacle_inside_the_cone():
     cfg = load_offboard_config(CONFIG)
     res = run_reduced_loop(cfg, duration_s=8.0)
-    check_docking(res, 8.0, cfg.planner.clearance)
+    check_docking(res, 8.0, cfg)
 
 
 def test_constant_velocity_target_docks_within_12_s():
     cfg = load_offboard_config(CONFIG, {"scenario": {"target_motion": "constant_velocity"}})
     res = run_reduced_loop(cfg, target_velocity=np.array(cfg.scenario.target_velocity), duration_s=12.0)
-    check_docking(res, 12.0, cfg.planner.clearance)
+    check_docking(res, 12.0, cfg)
 
 
 def test_ten_degree_cone_still_docks():
     cfg = load_offboard_config(CONFIG, {"docking": {"cone_half_angle_deg": 10.0}})
     res = run_reduced_loop(cfg, duration_s=12.0)
-    check_docking(res, 12.0, cfg.planner.clearance)
+    check_docking(res, 12.0, cfg)
 
 
 @pytest.mark.parametrize("w", [[0.4, -0.3, 0.2], [-0.5, 0.5, -0.3]])
 def test_known_disturbance_acceleration_is_compensated(w):
     cfg = load_offboard_config(CONFIG)
     res = run_reduced_loop(cfg, duration_s=10.0, disturbance=np.array(w))
-    check_docking(res, 10.0, cfg.planner.clearance)
+    check_docking(res, 10.0, cfg)
 
 
 def test_standoff_phase_holds_above_the_target_without_docking():
@@ -54,3 +55,11 @@ def test_standoff_phase_holds_above_the_target_without_docking():
     assert not res.docked and res.cone_active_since_s is None
     # ends near the standoff point: docking point + standoff height above it
     assert res.final_position_error == pytest.approx(cfg.planner.standoff_height, abs=0.1)
+
+
+@pytest.mark.parametrize("start", [[1.0, 0.0, 0.3], [1.5, 0.5, 0.3], [1.6, 0.0, 1.0], [3.0, 2.0, 3.0]])
+def test_approach_from_any_side_goes_around_the_target_and_docks_from_above(start):
+    cfg = load_offboard_config(CONFIG, {"scenario": {"chaser_start": start}})
+    res = run_reduced_loop(cfg, duration_s=12.0)
+    assert res.docked and res.max_cone_violation_deg <= 0.5, res
+    assert res.min_chaser_target_distance >= cfg.planner.alpha_min, res  # the hulls never touch
