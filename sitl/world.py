@@ -106,6 +106,7 @@ class World:
         self._target_amax = cfg.vehicle("target").max_thrust_per_mass
         self._target_mode = HOLD
         self._target_armed = True
+        self._target_landed_reported = False
 
         self.wind = RandomWalkWind(cfg.wind, self.dt, self.make_rng(STREAM_WIND))
         bottom = max(s.size[-1] - s.pos[2] for s in vehicle_collision_shapes(cfg, "target"))
@@ -356,9 +357,15 @@ class World:
                 fc.landed = False
         if not fc.landed and fc.landed_timer >= self._landed_time:
             fc.landed = True
-            text = f"chaser landed t={t:.3f}"
-            self._events.append(WorldEvent(t, "landed", text))
-            self.truth_log.record_event(t, "landed", text)
+            self._landed_event("chaser", t)
+        if target.landed and not self._target_landed_reported:
+            self._target_landed_reported = True
+            self._landed_event("target", t)
+
+    def _landed_event(self, name: str, t: float) -> None:
+        text = f"{name} landed t={t:.3f}"
+        self._events.append(WorldEvent(t, "landed", text))
+        self.truth_log.record_event(t, "landed", text)
 
     def _sample_truth(self) -> None:
         fc, target, ph = self._fc, self.target, self.physics
