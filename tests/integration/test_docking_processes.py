@@ -22,17 +22,24 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 @pytest.mark.parametrize("speed_factor", [1.0, 3.0])
 def test_static_scenario_docks_within_10_s_over_the_wire(tmp_path, speed_factor):
     result = run_demo(DemoOptions(CONFIGS / "paper.toml", tmp_path, seed=1, speed_factor=speed_factor, quiet=True))
-    assert result.docked, result.reason
-    assert result.dock_time_s is not None and result.dock_time_s <= 10.0
-    assert result.collisions == 0
+    assert result.docked, _why(result)
+    assert result.dock_time_s is not None and result.dock_time_s <= 10.0, _why(result)
+    assert result.collisions == 0, _why(result)
     s = result.offboard_summary
     assert s is not None and s["fallbacks"] <= s["plans"] // 10
 
 
 def test_constant_velocity_target_docks_over_the_wire(tmp_path):
     result = run_demo(DemoOptions(CONFIGS / "constant_velocity.toml", tmp_path, seed=2, speed_factor=2.0, quiet=True))
-    assert result.docked, result.reason
-    assert result.collisions == 0
+    assert result.docked, _why(result)
+    assert result.collisions == 0, _why(result)
+
+
+def _why(result) -> str:
+    """What to read when a run fails: the outcome and the SITL's collision lines."""
+    log = (result.run_dir / "sitl.log").read_text() if (result.run_dir / "sitl.log").exists() else ""
+    hits = [line for line in log.splitlines() if "collision" in line][:5]
+    return f"{result.reason}; dock time {result.dock_time_s}; collisions {result.collisions}: {hits}"
 
 
 def _progress(line: Line) -> dict | None:
