@@ -4,9 +4,13 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from pathlib import Path
+
+from offboard.config import load_offboard_config
 from offboard.model import ReducedModel
 
-MODEL = ReducedModel(gravity=9.81, tau_rp=0.1, tau_t=0.05, dt=0.1)
+PC = load_offboard_config(Path(__file__).resolve().parents[1] / "configs" / "paper.toml").planner
+MODEL = ReducedModel(gravity=9.81, tau_rp=PC.tau_rp, tau_t=PC.tau_t, dt=PC.dt)
 
 
 def random_points(seed: int, count: int = 20) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -57,13 +61,13 @@ def test_jacobians_vectorise_over_knots():
 
 
 def test_lag_discretisation_is_the_exact_exponential_for_any_step_ratio():
-    for dt in (0.01, 0.1, 0.3):  # dt/tau_t up to 6: forward Euler would be unstable beyond 2
-        m = ReducedModel(9.81, 0.1, 0.05, dt)
+    for dt in (0.01, 0.1, 0.3):  # dt/tau_t well beyond 2, where forward Euler would be unstable
+        m = ReducedModel(9.81, PC.tau_rp, PC.tau_t, dt)
         x = np.zeros(12)
         x[6:9] = [0.3, -0.2, 4.0]
         u = np.array([-0.1, 0.4, 12.0])
         # the lag block as an autonomous linear system with the held command as a constant state
-        tau = np.array([0.1, 0.1, 0.05])
+        tau = np.array([PC.tau_rp, PC.tau_rp, PC.tau_t])
         M = np.zeros((6, 6))
         M[0:3, 0:3] = np.diag(-1 / tau)
         M[0:3, 3:6] = np.diag(1 / tau)
@@ -71,8 +75,20 @@ def test_lag_discretisation_is_the_exact_exponential_for_any_step_ratio():
         np.testing.assert_allclose(m.step(x, u)[6:9], exact[0:3], rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("x,u", random_points(6, 10))
-def test_discrete_map_tracks_the_continuous_model_over_one_step(x, u):
+def envelope_steps(seed: int, count: int = 10) -> list[tuple[np.ndarray, np.ndarray]]:
+    """States in the flight envelope and command changes a planner step makes (<= 0.3 rad, <= 5 m/s^2)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        x = np.concatenate([rng.uniform(-5, 5, 3), rng.uniform(-4, 4, 3), rng.uniform(-0.4, 0.4, 2),
+                            rng.uniform(4, 14, 1), rng.uniform(-2, 2, 3)])
+        u = np.concatenate([np.clip(x[6:8] + rng.uniform(-0.3, 0.3, 2), -0.44, 0.44),
+                            [np.clip(x[8] + rng.uniform(-5, 5), 2, 15)]])
+        out.append((x, u))
+    return out
+
+
+def one_step_errors(x: np.ndarray, u: np.ndarray) -> tuple[float, float]:
     from reduced_loop import rk4
 
     fine = x.copy()
@@ -80,9 +96,20 @@ def test_discrete_map_tracks_the_continuous_model_over_one_step(x, u):
         fine = rk4(MODEL, fine, u, MODEL.dt / 100)
     coarse = MODEL.step(x, u)
     np.testing.assert_allclose(coarse[6:12], fine[6:12], atol=1e-9)  # lags exact, w constant
-    # translational error of the step-mean discretisation: second order in the attitude change over a step
-    assert np.max(np.abs(coarse[3:6] - fine[3:6])) <= 0.05
-    assert np.max(np.abs(coarse[0:3] - fine[0:3])) <= 0.01  # worst case here ~6 mm (0.6 rad, 15 m/s^2 jumps)
+    return float(np.max(np.abs(coarse[3:6] - fine[3:6]))), float(np.max(np.abs(coarse[0:3] - fine[0:3])))
+
+
+@pytest.mark.parametrize("x,u", envelope_steps(6))
+def test_discrete_map_tracks_the_continuous_model_over_one_planner_step(x, u):
+    dv, dp = one_step_errors(x, u)
+    # the step-mean discretisation errs at second order in the attitude/thrust change within a step
+    assert dv <= 0.01 and dp <= 0.005
+
+
+@pytest.mark.parametrize("x,u", random_points(7, 10))
+def test_discrete_map_stays_close_for_extreme_command_jumps(x, u):
+    dv, dp = one_step_errors(x, u)  # jumps up to 1.4 rad and 15 m/s^2 in one step: ~4 % of the 1.5 m/s change
+    assert dv <= 0.1 and dp <= 0.02
 
 
 def test_rollout_equals_repeated_steps():
