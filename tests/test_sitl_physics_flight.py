@@ -172,3 +172,13 @@ def test_physics_and_controllers_run_far_faster_than_real_time():
     world.step(3000)
     wall = time.perf_counter() - t0
     assert 3.0 / wall > 5.0, f"real-time factor {3.0 / wall:.1f}"
+
+
+def test_yaw_setpoint_is_reached_through_rotor_drag_torque():
+    world = World(_cfg(sigma=0.0), seed=0)
+    yaw = math.radians(20.0)
+    world.command_attitude("chaser", np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]), 0.5)
+    world.step(1500)
+    w, x, y, z = world.truth("chaser").quaternion
+    assert math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) == pytest.approx(yaw, abs=math.radians(1.0))
+    assert abs(world.truth("chaser").velocity[2]) < 0.05
