@@ -1,18 +1,19 @@
 """The MAVLink 2 link from the companion to its autopilot: the only offboard module that imports pymavlink.
 
-What it does (PROTOCOL.md): owns one UDP socket, decodes the autopilot's telemetry into typed ENU/FLU records
+What it does (PROTOCOL.md): owns one transport (UDP, TCP or serial), decodes the autopilot's telemetry into typed ENU/FLU records
 (telemetry.py), tracks heartbeat / mode / armed / landed state, sends the companion's own HEARTBEAT, commands
 (arm, OFFBOARD, Hold, message rates) and SET_ATTITUDE_TARGET converted to NED/FRD. Nothing here blocks: the
-constructor only opens the socket, ``poll()`` reads what has arrived, commands are fire-and-forget with their
+constructor only opens the socket or device, ``poll()`` reads what has arrived, commands are fire-and-forget with their
 COMMAND_ACKs picked up by later polls (``last_ack``). Retrying a refused OFFBOARD request is the caller's policy.
 
-Connection strings (pymavlink's forms, UDP only for now):
+Connection strings (pymavlink's forms; the byte transports live in link_transport.py):
 - ``udpin:HOST:PORT`` (alias ``udp:``): bind HOST:PORT and answer whoever the autopilot is. As PX4 does, the
   remote address is latched from the first valid MAVLink frame of ``target_system`` and kept while the link is
   up; junk or frames from another address do not move it (counted in ``rx_other_address``). After a link loss the
   next valid heartbeat may re-latch (an autopilot that restarted on a new port).
 - ``udpout:HOST:PORT``: send to HOST:PORT from an ephemeral port, receive the replies there.
-Serial/TCP would be one more transport class here; the rest of the module does not care.
+- ``tcp:HOST:PORT``: TCP client, reconnecting after a failure.
+- ``serial:/dev/ttyX:BAUD`` or ``/dev/ttyX,BAUD``: a raw serial port (a real companion's TELEM link).
 
 Bad input never raises out of ``poll()``: junk datagrams, CRC/signature failures (``rx_junk``), truncated frames,
 non-finite values (``rx_dropped_nan``) and impossible values (``rx_dropped_bad``) are dropped and counted.
@@ -30,7 +31,6 @@ import hashlib
 import logging
 import math
 import os
-import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
@@ -48,6 +48,7 @@ from offboard.frames import (  # noqa: E402
     quat_from_euler_zyx,
     quat_ned_frd_to_enu_flu,
 )
+from offboard.link_transport import Endpoint, UdpTransport, open_transport, parse_connection  # noqa: E402
 from offboard.telemetry import (  # noqa: E402  (re-exported: consumers import them from here or telemetry)
     Attitude,
     CommandAck,
@@ -58,8 +59,8 @@ from offboard.telemetry import (  # noqa: E402  (re-exported: consumers import t
 )
 
 __all__ = [
-    "Attitude", "CommandAck", "LinkCounters", "LinkEvent", "LocalPosition", "StatusText", "VehicleLink",
-    "VehicleStatus", "px4_mode_name", "parse_connection",
+    "Attitude", "CommandAck", "Endpoint", "LinkCounters", "LinkEvent", "LocalPosition", "StatusText",
+    "VehicleLink", "VehicleStatus", "px4_mode_name", "parse_connection",
 ]
 
 log = logging.getLogger(__name__)
@@ -67,6 +68,7 @@ log = logging.getLogger(__name__)
 AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1
 LINK_TIMEOUT_S = 2.0  # no heartbeat for this long = link lost
 _MAX_DATAGRAMS_PER_POLL = 2000  # bounds one poll's work even under a flood
+_STREAM_BUFFER_LIMIT = 4096  # a stream parser holding more than this without a frame is resynchronised
 
 # MAVLink ids used here (common.xml)
 MAV_TYPE_ONBOARD_CONTROLLER = 18
@@ -103,22 +105,6 @@ def px4_mode_name(custom_mode: int) -> str:
     if main == PX4_MAIN_AUTO:
         return f"AUTO.{PX4_AUTO_SUB_MODES.get(sub, f'SUB{sub}')}"
     return name
-
-
-def parse_connection(connection: str) -> tuple[str, str, int]:
-    """``udpin:HOST:PORT`` / ``udp:`` / ``udpout:HOST:PORT`` -> (kind, host, port); ValueError otherwise."""
-    parts = connection.split(":")
-    if len(parts) != 3 or parts[0] not in ("udpin", "udp", "udpout"):
-        raise ValueError(
-            f"unsupported MAVLink connection {connection!r}: expected udpin:HOST:PORT or udpout:HOST:PORT"
-        )
-    try:
-        port = int(parts[2])
-    except ValueError:
-        raise ValueError(f"MAVLink connection {connection!r}: port is not a number") from None
-    if not 0 <= port <= 65535:
-        raise ValueError(f"MAVLink connection {connection!r}: port out of range")
-    return ("udpout" if parts[0] == "udpout" else "udpin"), parts[1], port
 
 
 def signing_secret(key: str) -> bytes:
@@ -178,7 +164,7 @@ class VehicleLink:
         link_timeout_s: float = LINK_TIMEOUT_S,
         wall_clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        """Opens (binds) the socket only; no waits. ``connection`` as ``udpin:127.0.0.1:14540``."""
+        """Opens (binds) the socket or device only; no waits. ``connection`` as ``udpin:127.0.0.1:14540``."""
         for name, value in (("source_system", source_system), ("source_component", source_component),
                             ("target_system", target_system)):
             if not 1 <= int(value) <= 255:
@@ -189,20 +175,14 @@ class VehicleLink:
         self.target_system = int(target_system)
         self.link_timeout_s = float(link_timeout_s)
         self._wall = wall_clock
-        kind, host, port = parse_connection(connection)
-        self._kind = kind
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self._sock.setblocking(False)
-            if kind == "udpin":
-                self._sock.bind((host, port))
-                self._peer: tuple[str, int] | None = None
-            else:
-                self._sock.bind(("127.0.0.1" if host.startswith("127.") or host == "localhost" else "0.0.0.0", 0))
-                self._peer = (socket.gethostbyname(host), port)
-        except OSError:
-            self._sock.close()
-            raise
+        self.endpoint = parse_connection(connection)
+        self._kind = self.endpoint.kind
+        self._transport = open_transport(self.endpoint)
+        self._stream = self._transport.stream
+        # UDP: where frames go (None until latched for udpin); streams have one fixed peer
+        self._peer: tuple[str, int] | None = (
+            self._transport.fixed_peer if isinstance(self._transport, UdpTransport) else None
+        )
         self._mav = mavlink2.MAVLink(_Writer(self), srcSystem=self.source_system, srcComponent=self.source_component)
         self._mav.robust_parsing = True  # junk becomes BAD_DATA records (counted), never an exception
         if signing_key:
@@ -226,7 +206,7 @@ class VehicleLink:
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self._sock.close()
+            self._transport.close()
 
     def __enter__(self) -> "VehicleLink":
         return self
@@ -236,11 +216,14 @@ class VehicleLink:
 
     @property
     def local_address(self) -> tuple[str, int]:
-        """The bound (host, port); with ``udpin:127.0.0.1:0`` this tells a peer where to send."""
-        return self._sock.getsockname()
+        """UDP only: the bound (host, port); with ``udpin:127.0.0.1:0`` this tells a peer where to send."""
+        if not isinstance(self._transport, UdpTransport):
+            raise AttributeError(f"{self._kind} links have no local UDP address")
+        return self._transport.local_address
 
     @property
     def peer_address(self) -> tuple[str, int] | None:
+        """UDP: the autopilot's latched (or configured) address; None for stream links."""
         return self._peer
 
     @property
@@ -257,14 +240,13 @@ class VehicleLink:
             return out
         for _ in range(_MAX_DATAGRAMS_PER_POLL):
             try:
-                data, addr = self._sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except ConnectionRefusedError:  # ICMP port unreachable after a udpout send: nobody listens yet
-                continue
+                got = self._transport.recv()
             except OSError as exc:
-                log.warning("MAVLink socket receive failed: %s", exc)
+                log.warning("MAVLink receive failed: %s", exc)
                 break
+            if got is None:
+                break
+            data, addr = got
             self.counters.rx_datagrams += 1
             self._handle_datagram(data, addr, out)
         connected = self.connected
@@ -286,9 +268,9 @@ class VehicleLink:
             log.debug("MAVLink parse error: %s", exc)
             msgs = []
             self.counters.rx_junk += 1
-        if self._mav.buf_len() > 0:
+        if self._mav.buf_len() > (_STREAM_BUFFER_LIMIT if self._stream else 0):
             # A UDP datagram carries whole frames; leftover bytes are a truncated frame. Drop them so they
-            # cannot be glued to the next datagram.
+            # cannot be glued to the next datagram. (A stream keeps a partial frame for the next read.)
             self.counters.rx_truncated += 1
             self._mav.buf = bytearray()
             self._mav.buf_index = 0
@@ -317,7 +299,7 @@ class VehicleLink:
             if item is not None:
                 out.append(item)
 
-    def _accept_address(self, addr: tuple[str, int], mtype: str) -> bool:
+    def _accept_address(self, addr: object, mtype: str) -> bool:
         if self._kind != "udpin":
             return True
         if self._peer == addr:
@@ -426,15 +408,16 @@ class VehicleLink:
 
     # ---- sending ----------------------------------------------------------------------------------------------
     def _sendto(self, buf: bytes) -> None:
-        if self._peer is None:
-            self.counters.tx_no_peer += 1
-            raise _NoPeer()
-        try:
-            self._sock.sendto(buf, self._peer)
-        except OSError as exc:
+        if isinstance(self._transport, UdpTransport):
+            if self._peer is None:
+                self.counters.tx_no_peer += 1
+                raise _NoPeer()
+            ok = self._transport.sendto(buf, self._peer)
+        else:
+            ok = self._transport.send(buf)
+        if not ok:
             self.counters.tx_errors += 1
-            log.debug("MAVLink send failed: %s", exc)
-            raise _NoPeer() from None
+            raise _NoPeer()
         self.counters.tx_frames += 1
 
     def _send(self, msg: object) -> bool:

@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from offboard.frames import attitude_from_tilt, euler_zyx_from_quat, quat_enu_flu_to_ned_frd
 from offboard.vehicle_link import (
     Attitude,
+    Endpoint,
     CommandAck,
     LinkEvent,
     LocalPosition,
@@ -158,10 +159,16 @@ def test_constructor_only_binds_and_nothing_is_connected(link):
     assert link.counters.tx_no_peer == 1
 
 
-def test_unsupported_connection_strings_are_rejected():
-    assert parse_connection("udpin:127.0.0.1:14540") == ("udpin", "127.0.0.1", 14540)
-    assert parse_connection("udpout:127.0.0.1:14580") == ("udpout", "127.0.0.1", 14580)
-    for bad in ("tcp:127.0.0.1:5760", "udpin:127.0.0.1", "udpin:127.0.0.1:port", "udpin:1.2.3.4:70000"):
+def test_connection_strings_in_pymavlink_form():
+    assert parse_connection("udpin:127.0.0.1:14540") == Endpoint("udpin", "127.0.0.1", 14540)
+    assert parse_connection("udp:0.0.0.0:14540") == Endpoint("udpin", "0.0.0.0", 14540)
+    assert parse_connection("udpout:127.0.0.1:14580") == Endpoint("udpout", "127.0.0.1", 14580)
+    assert parse_connection("tcp:127.0.0.1:5760") == Endpoint("tcp", "127.0.0.1", 5760)
+    assert parse_connection("/dev/ttyTHS1,921600") == Endpoint("serial", "/dev/ttyTHS1", 921600)
+    assert parse_connection("serial:/dev/ttyACM0:115200") == Endpoint("serial", "/dev/ttyACM0", 115200)
+    assert parse_connection("/dev/ttyUSB0") == Endpoint("serial", "/dev/ttyUSB0", 57600)
+    for bad in ("udpin:127.0.0.1", "udpin:127.0.0.1:port", "udpin:1.2.3.4:70000", "sctp:1.2.3.4:5",
+                "/dev/ttyUSB0,12345", "/dev/ttyUSB0,fast"):
         with pytest.raises(ValueError):
             parse_connection(bad)
 
