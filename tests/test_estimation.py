@@ -36,10 +36,11 @@ def test_target_filter_velocity_error_within_3cm_per_s_after_2s():
     assert max(errors) <= 0.03, f"velocity errors after 2 s: max {max(errors):.4f}, mean {np.mean(errors):.4f}"
 
 
-def test_target_filter_uses_velocity_measurements_when_given():
+@pytest.mark.parametrize("model", ["cv", "ca", "imm"])
+def test_target_filter_uses_velocity_measurements_when_given(model):
     velocity = np.asarray(CFG.scenario.target_velocity)
     rng = np.random.default_rng(3)
-    f = TargetFilter(EST)
+    f = TargetFilter(EST.model_copy(update={"target_model": model}))
     t, meas, _, truth_v = simulate_target(3, velocity, 0.25)
     for ti, zi, vi in zip(t, meas, truth_v):
         f.update(zi, vi + rng.normal(0.0, 0.02, 3), float(ti))

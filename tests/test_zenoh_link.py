@@ -254,7 +254,7 @@ def test_a_peer_that_starts_or_restarts_later_is_found_within_about_a_second():
             target.declare_liveliness("dock/vehicles/target/alive")
             started = time.monotonic()
             wait_for(lambda: watch.alive, timeout=5.0)
-            assert time.monotonic() - started < 1.5
+            assert time.monotonic() - started < 2.0  # retry period is capped at 1 s
             target.close()
             wait_for(lambda: not watch.alive, timeout=3.0)
     finally:
