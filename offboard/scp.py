@@ -9,7 +9,7 @@ The state and input blocks are deviations from the nominal (the linearisation tr
 objective is the change of the convex cost and its gap tolerances are meaningful near convergence, where the
 absolute costs are small next to their constant parts.
 
-Why it is lean (``15N + Kc + 2`` variables, ``~26N + 5Kc + 2`` rows for one obstacle):
+Why it is lean (``15N + Kc + 2`` variables, ``(20 + n_obs) N + 5 Kc + 2`` rows; Table I: 402 x 652):
   * ``x_0`` is data, and ``w`` is constant over the horizon: neither has variables or rows.
   * The lag rows ``s_{k+1} = alpha s_k + (1-alpha) u_k`` are the exact discretisation: linear, no virtual control.
   * ``p_{k+1} = p_k + dt (v_k + v_{k+1})/2`` is exact for the model's discretisation (see ``offboard.model``):
@@ -21,6 +21,16 @@ Why it is lean (``15N + Kc + 2`` variables, ``~26N + 5Kc + 2`` rows for one obst
     penalty), the cone has one slack per cone knot as in the paper.
   * ``P`` is diagonal and constant; per iteration only ``q``, ``b`` and the Jacobian-dependent values of ``A``
     change, written into preallocated arrays by a single fancy-index.
+
+The SCvx loop (``ScpProblem.solve``): the nominal is the nonlinear rollout of the warm start. Each iteration
+linearises about the nominal, solves, rolls the new inputs out through the nonlinear model and compares the actual
+reduction of the merit (tracking cost + exact penalties of the obstacle, cone and distance constraints) with the
+reduction the convex model predicted (its cost without the proximal rho_u term). The step is accepted when the
+ratio is >= ``ratio_reject``; the radius (in units of each input's range) halves below ``ratio_shrink`` and
+doubles above ``ratio_grow`` within [``trust_radius_min``, ``trust_radius_max``]. The loop ends when the
+predicted reduction is below ``convergence_tol`` x |cost| or at ``max_iterations``. A subproblem that is not
+Solved/AlmostSolved ends the loop; its solution is never used. The chaser-target distance is linearised once per
+replan about the warm start (MuJoCo queries cost ~3 us a pair from Python; the pairs barely move within a replan).
 """
 
 from __future__ import annotations
@@ -397,9 +407,8 @@ class ScpProblem:
         timings: list[IterationTiming] = []
         status, accepted, solved_any = "NotSolved", 0, False
         adopted_status = ""  # status of the solve whose inputs are adopted (a later failure does not replace it)
-        best: tuple[float, np.ndarray, np.ndarray, float, float] | None = None
         nu_norm = cone_slack = 0.0
-        for it in range(iters):
+        for _ in range(iters):
             t0 = time.perf_counter()
             self.assemble(x0, X, U, ref, radius, col)
             J_lin0 = self.trajectory_cost(X, U, ref)  # the convex cost at the nominal (deviations zero)
@@ -424,9 +433,6 @@ class ScpProblem:
             actual = J_ref - J_new
             ratio = actual / predicted if predicted > 1e-12 else 1.0
             cand_nu, cand_sig = float(np.linalg.norm(nu)), float(np.sum(z[self.iSIG]))
-            if best is None or J_new < best[0]:
-                best = (J_new, U_new, X_new, cand_nu, cand_sig)
-                best_status = status
             if ratio >= pc.ratio_reject:
                 X, U, J_ref = X_new, U_new, J_new
                 accepted += 1
@@ -439,9 +445,9 @@ class ScpProblem:
             timings.append(IterationTiming(t1 - t0, t2 - t1, time.perf_counter() - t0))
             if ratio >= pc.ratio_reject and predicted <= pc.convergence_tol * max(abs(J_ref), 1.0):
                 break
-        if solved_any and accepted == 0 and best is not None:
-            J_ref, U, X, nu_norm, cone_slack = best
-            adopted_status = best_status
-        return ScpResult(status=adopted_status if solved_any else status, ok=solved_any, inputs=U, states=X, iterations=len(timings),
-                         accepted=accepted, virtual_control_norm=nu_norm, cone_slack=cone_slack, cost=J_ref,
-                         timings=tuple(timings), collision_s=collision_s)
+        # Every step rejected: the nominal (the warm start) is the best iterate known, and it is what is returned.
+        if solved_any and accepted == 0:
+            adopted_status = status if status in ("Solved", "AlmostSolved") else "Solved"
+        return ScpResult(status=adopted_status if solved_any else status, ok=solved_any, inputs=U, states=X,
+                         iterations=len(timings), accepted=accepted, virtual_control_norm=nu_norm,
+                         cone_slack=cone_slack, cost=J_ref, timings=tuple(timings), collision_s=collision_s)
