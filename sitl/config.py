@@ -96,6 +96,7 @@ class WindConfig(_Strict):
     sigma: float = Field(ge=0)            # random-walk intensity: dw ~ N(0, sigma^2 I) per second
     max_speed: float = Field(ge=0)        # |w| is clipped to this
     drag_per_mass: float = Field(ge=0)    # linear drag a = k (w - v), 1/s (PX4 SIH KDV / mass)
+    initial: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])  # wind at boot, m/s (sigma 0: constant wind)
 
 
 class AirframeConfig(_Strict):

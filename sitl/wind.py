@@ -23,9 +23,7 @@ class RandomWalkWind:
         self._rng = rng
         self._draws: list[list[float]] = []
         self._next = _BLOCK
-        self.wx = 0.0
-        self.wy = 0.0
-        self.wz = 0.0
+        self.wx, self.wy, self.wz = (float(c) for c in cfg.initial)
 
     @property
     def velocity(self) -> np.ndarray:
