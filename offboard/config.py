@@ -137,6 +137,9 @@ class EstimatorConfig(_Strict):
     position_noise_std: float = Field(gt=0)
     target_model: Literal["cv", "ca", "imm"]  # constant velocity, constant acceleration, IMM of both
     target_process_accel_std: float = Field(gt=0)
+    # std of LOCAL_POSITION_NED velocity noise (m/s) for filters given velocity measurements; unset: the number
+    # of position_noise_std
+    velocity_noise_std: float | None = Field(default=None, gt=0)
 
 
 class LinkConfig(_Strict):

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonitor
+from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonitor, velocity_noise as _velocity_noise
 
 log = logging.getLogger(__name__)
 
@@ -45,12 +45,12 @@ class ChaserFilter:
         initial_disturbance_std: float = 1.0,
         velocity_noise_std: float | None = None,
     ) -> None:
-        """``cfg`` is the ``EstimatorConfig`` (chaser_process_cov, position_noise_std); the velocity noise (only
-        used when ``update`` gets a velocity) defaults to the position noise's number in m/s."""
+        """``cfg`` is the ``EstimatorConfig`` (chaser_process_cov, position_noise_std, velocity_noise_std; the
+        velocity noise is only used when ``update`` gets a velocity)."""
         q_p, q_v, q_w = (float(x) for x in cfg.chaser_process_cov)  # type: ignore[attr-defined]
         self._q_diag = np.repeat([q_p, q_v, q_w], 3)
         self._r = float(cfg.position_noise_std) ** 2  # type: ignore[attr-defined]
-        self._r_v = (float(cfg.position_noise_std) if velocity_noise_std is None else velocity_noise_std) ** 2  # type: ignore[attr-defined]
+        self._r_v = _velocity_noise(cfg, velocity_noise_std) ** 2  # type: ignore[attr-defined]
         self._p0_diag = np.repeat([self._r, initial_velocity_std**2, initial_disturbance_std**2], 3)
         self._kf = KalmanFilter(dim_x=9, dim_z=3)
         self._kf.H = _H.copy()

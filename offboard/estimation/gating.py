@@ -87,3 +87,12 @@ class NisMonitor:
             return True
         full = len(self._recent) == self._recent.maxlen
         return full and (self.mean_nis or 0.0) > self.settings.mean_factor * self.dim
+
+
+def velocity_noise(cfg: object, override: float | None) -> float:
+    """Velocity measurement noise std: the explicit argument, else ``estimator.velocity_noise_std``, else the
+    number of ``position_noise_std`` (configs written before the key existed)."""
+    if override is not None:
+        return float(override)
+    configured = getattr(cfg, "velocity_noise_std", None)
+    return float(cfg.position_noise_std if configured is None else configured)  # type: ignore[attr-defined]

@@ -13,7 +13,7 @@ Models (``estimator.target_model``):
   responsiveness; ``mode_probabilities`` says which one it believes.
 
 Measurements: position (``estimator.position_noise_std``) and, when the sample carries it, velocity (the
-target autopilot's own estimate, LOCAL_POSITION_NED vx/vy/vz; noise defaults to the same number in m/s).
+target autopilot's own estimate, LOCAL_POSITION_NED vx/vy/vz; noise ``estimator.velocity_noise_std``).
 Each update carries the sample's vehicle time: the filter predicts to it first, and a sample not newer than
 the last one is dropped and counted. Position innovations are NIS-gated (gating.py); when the gate has
 rejected ``max_consecutive_rejects`` samples in a row (a manoeuvre far outside the model, or a jump) the filter
@@ -30,7 +30,7 @@ from collections import deque
 import numpy as np
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
-from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonitor
+from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonitor, velocity_noise as _velocity_noise
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +90,7 @@ class TargetFilter:
         else:
             self._models = [(_cv_in_ca_blocks, self._q), (_ca_blocks, float(imm_jerk_std) ** 2)]
         r_p = float(cfg.position_noise_std) ** 2  # type: ignore[attr-defined]
-        r_v = (float(cfg.position_noise_std) if velocity_noise_std is None else velocity_noise_std) ** 2  # type: ignore[attr-defined]
+        r_v = _velocity_noise(cfg, velocity_noise_std) ** 2  # type: ignore[attr-defined]
         n = 3 * self._order
         # State ordering [p(3), v(3), (a(3))]: per-axis blocks are spread with kron(block, I3).
         self._h_p = np.hstack([np.eye(3), np.zeros((3, n - 3))])
