@@ -38,6 +38,13 @@ MAX_ABS_RATE = 1.0e3
 __all__ = ["Planner", "PlannerInputError", "ChaserEstimate", "TargetPrediction", "Phase", "Plan", "FallbackKind"]
 
 
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    """Plans are shared (the companion holds one, the planner keeps the last good one): make them read-only."""
+    arr = np.array(arr, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
 class Planner:
     def __init__(self, cfg: OffboardConfig) -> None:
         self.cfg = cfg
@@ -177,10 +184,10 @@ class Planner:
         times = tuple(t.total_s for t in res.timings)
         inputs = np.clip(res.inputs, self.scp.u_min, self.scp.u_max)
         if res.ok and np.all(np.isfinite(inputs)) and np.all(np.isfinite(res.states)):
-            plan = Plan(t0=target.t0, dt=self.dt, inputs=inputs, states=res.states, phase=phase, status=res.status,
-                        iterations=res.iterations, virtual_control_norm=res.virtual_control_norm,
-                        cone_slack=res.cone_slack, solve_times_s=times, fallback=FallbackKind.NONE,
-                        cone_active=ref.cone_active)
+            plan = Plan(t0=target.t0, dt=self.dt, inputs=_frozen(inputs), states=_frozen(res.states), phase=phase,
+                        status=res.status, iterations=res.iterations,
+                        virtual_control_norm=res.virtual_control_norm, cone_slack=res.cone_slack,
+                        solve_times_s=times, fallback=FallbackKind.NONE, cone_active=ref.cone_active)
             self._last_good = plan
             return plan
         return self._fallback(x0, target.t0, phase, res, times, ref.cone_active)
@@ -198,6 +205,6 @@ class Planner:
             kind, inputs = FallbackKind.BRAKE_HOVER, np.tile(self.scp.u_hover, (self.N, 1))
         log.warning("planner fallback %s: subproblem status %s (fallback #%d)", kind.value, res.status,
                     self.fallback_count)
-        return Plan(t0=t0, dt=self.dt, inputs=inputs, states=self.model.rollout(x0, inputs), phase=phase,
-                    status=res.status, iterations=res.iterations, virtual_control_norm=0.0,
+        return Plan(t0=t0, dt=self.dt, inputs=_frozen(inputs), states=_frozen(self.model.rollout(x0, inputs)),
+                    phase=phase, status=res.status, iterations=res.iterations, virtual_control_norm=0.0,
                     cone_slack=0.0, solve_times_s=times, fallback=kind, cone_active=cone)
