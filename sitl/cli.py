@@ -68,6 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gcs-remote-port", type=int, default=None, help="GCS links first send to this port (14550)")
     p.add_argument("--gcs-remote-host", default=None)
     p.add_argument("--no-gcs", action="store_true", help="do not open the GCS links")
+    p.add_argument("--signing-key", default=None,
+                   help="MAVLink 2 signing on the offboard links (default: [link] signing_key of the config)")
     p.add_argument("--ready-file", type=Path, default=None, help="write the READY json here once listening")
     p.add_argument("--log-level", default="INFO")
     return p
@@ -100,9 +102,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     remote_host, remote_base = args.offboard_remote if args.offboard_remote else (None, None)
     try:
-        wire = SitlWireConfig.from_table(
-            cfg.sitl.wire,
-            str(args.config),
+        wire = SitlWireConfig.from_config(
+            cfg,
             bind_address=args.bind_address or cfg.sitl.bind_address,
             offboard_bind_base_port=args.offboard_bind_base_port,
             offboard_remote_base_port=args.offboard_remote_base_port or remote_base,
@@ -111,6 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             gcs_remote_port=args.gcs_remote_port,
             gcs_remote_host=args.gcs_remote_host,
             gcs_enabled=False if args.no_gcs else None,
+            signing_key=args.signing_key,
         )
     except ValueError as exc:
         print(f"dock-sitl: {exc}", file=sys.stderr)
@@ -134,7 +136,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     with runtime:
         sim_filter.clock = lambda: runtime.stack.time_s
         runtime.stack.on_event = lambda payload: _emit("EVENT", payload)
-        ready: dict[str, Any] = {"pid": os.getpid(), "speed_factor": speed, "seed": args.seed, "vehicles": {}}
+        ready: dict[str, Any] = {"pid": os.getpid(), "speed_factor": speed, "seed": args.seed,
+                                 "signed": wire.signing_key is not None, "vehicles": {}}
         for info in runtime.listen:
             _emit("LISTEN", {"vehicle": info.vehicle, "link": info.link, "local": list(info.local),
                              "remote": list(info.remote)})

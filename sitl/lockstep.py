@@ -28,14 +28,14 @@ class LockstepSitl:
     ) -> None:
         from sitl.world import World
 
-        self.wire = wire or SitlWireConfig.from_table(cfg.sitl.wire, str(getattr(cfg, "source_path", "<config>")))
+        self.wire = wire or SitlWireConfig.from_config(cfg)
         self.run_dir = Path(run_dir) if run_dir is not None else None
         if self.run_dir is not None:
             self.run_dir.mkdir(parents=True, exist_ok=True)
         self.world = World(cfg, seed, run_dir=self.run_dir)
         self._pipes = {name: BytePipe(name) for name in VEHICLE_NAMES}
         links = {
-            name: [LinkSpec("offboard", pipe.sitl_end, dict(self.wire.offboard_streams_hz))]
+            name: [LinkSpec("offboard", pipe.sitl_end, dict(self.wire.offboard_streams_hz), self.wire.signing_secret)]
             for name, pipe in self._pipes.items()
         }
         self.stack = SitlStack(

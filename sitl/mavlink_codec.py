@@ -6,7 +6,9 @@ out, so the same endpoint code runs over UDP and over the lockstep's in-memory p
 
 from __future__ import annotations
 
+import hashlib
 import os
+import time
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -17,6 +19,20 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 MAVLinkMessage = mavlink2.MAVLink_message
 MAVLinkFactory = mavlink2.MAVLink
 _Unknown = mavlink2.MAVLink_unknown
+_SIGNATURE_REASON = "Invalid signature"
+_SIGNING_EPOCH_S = 1420070400  # MAVLink 2 signing timestamps count 10 us units since 2015-01-01
+
+
+def signing_secret(key: str) -> bytes:
+    """The 32-byte secret: 64 hex characters as is, any other string hashed with SHA-256 (MAVProxy's
+    ``signing setup <passphrase>``; the companion side uses the same rule)."""
+    key = key.strip()
+    if len(key) == 64:
+        try:
+            return bytes.fromhex(key)
+        except ValueError:
+            pass
+    return hashlib.sha256(key.encode("utf-8")).digest()
 
 
 @dataclass(frozen=True)
@@ -26,6 +42,7 @@ class Decoded:
     messages: tuple[MAVLinkMessage, ...]
     bad: int
     bad_reasons: tuple[str, ...]
+    bad_signature: int = 0  # well-formed frames dropped because signing is on and they are unsigned/badly signed
 
 
 class FrameDecoder:
@@ -35,14 +52,20 @@ class FrameDecoder:
     and dropped, so a truncated datagram cannot swallow the start of the next good one.
     """
 
-    def __init__(self, *, datagram_mode: bool) -> None:
+    def __init__(self, *, datagram_mode: bool, signing_secret: bytes | None = None) -> None:
         self._datagram_mode = datagram_mode
+        # One signing state for the link's life (replay protection keeps per-stream timestamps), shared by
+        # every parser instance this decoder makes after a reset.
+        self._signing = mavlink2.MAVLinkSigning()
+        if signing_secret is not None:
+            self._signing.secret_key = signing_secret
+            self._signing.allow_unsigned_callback = None  # unsigned in = dropped
         self._mav = self._new_parser()
 
-    @staticmethod
-    def _new_parser() -> mavlink2.MAVLink:
+    def _new_parser(self) -> mavlink2.MAVLink:
         mav = mavlink2.MAVLink(None)
         mav.robust_parsing = True
+        mav.signing = self._signing
         return mav
 
     def feed(self, data: bytes) -> Decoded:
@@ -66,7 +89,9 @@ class FrameDecoder:
         if self._datagram_mode and self._mav.buf_len() > 0:
             reasons.append("truncated frame at end of datagram")
             self._mav = self._new_parser()
-        return Decoded(tuple(good), len(reasons), tuple(reasons))
+        unsigned = sum(1 for r in reasons if r == _SIGNATURE_REASON)
+        bad = tuple(r for r in reasons if r != _SIGNATURE_REASON) if unsigned else tuple(reasons)
+        return Decoded(tuple(good), len(bad), bad, unsigned)
 
 
 class _Collector:
@@ -82,9 +107,16 @@ class _Collector:
 class FrameEncoder:
     """Packs messages as one MAVLink 2 system/component, keeping the sequence number like a real autopilot."""
 
-    def __init__(self, sysid: int, compid: int = 1) -> None:
+    def __init__(self, sysid: int, compid: int = 1, signing_secret: bytes | None = None) -> None:
         self._sink = _Collector()
         self.factory = mavlink2.MAVLink(self._sink, srcSystem=sysid, srcComponent=compid)
+        if signing_secret is not None:
+            sg = self.factory.signing
+            sg.secret_key = signing_secret
+            sg.sign_outgoing = True
+            sg.link_id = 0
+            # Wall clock on purpose: a receiver rejects a new stream whose timestamps are far in its past.
+            sg.timestamp = int(max(0.0, time.time() - _SIGNING_EPOCH_S) * 100_000)
 
     def pack(self, msg: MAVLinkMessage) -> bytes:
         self.factory.send(msg)

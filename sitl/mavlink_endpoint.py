@@ -100,12 +100,14 @@ class LinkCounters:
     rx_rejected: int = 0
     rx_unhandled: int = 0
     rx_errors: int = 0
+    rx_bad_signature: int = 0
     tx_frames: int = 0
 
     def summary(self) -> str:
         return (
             f"rx_ok={self.rx_ok} rx_bad={self.rx_bad} rx_rejected={self.rx_rejected} "
-            f"rx_unhandled={self.rx_unhandled} rx_errors={self.rx_errors} tx={self.tx_frames}"
+            f"rx_unhandled={self.rx_unhandled} rx_errors={self.rx_errors} rx_bad_signature={self.rx_bad_signature} "
+            f"tx={self.tx_frames}"
         )
 
 
@@ -119,6 +121,7 @@ class LinkStats:
     rx_rejected: int
     rx_unhandled: int
     rx_errors: int
+    rx_bad_signature: int
     tx_frames: int
     tx_errors: int
 
@@ -135,11 +138,13 @@ class MavlinkLink:
         *,
         tlog_path: Path | None = None,
         unix_epoch_us: int = 0,
+        signing_secret: bytes | None = None,
     ) -> None:
         self.name = name
         self.transport = transport
-        self.decoder = FrameDecoder(datagram_mode=transport.datagram_mode)
-        self.encoder = FrameEncoder(identity.sysid, identity.compid)
+        self.signed = signing_secret is not None
+        self.decoder = FrameDecoder(datagram_mode=transport.datagram_mode, signing_secret=signing_secret)
+        self.encoder = FrameEncoder(identity.sysid, identity.compid, signing_secret)
         self.factory = self.encoder.factory
         self.scheduler = StreamScheduler(streams_hz)
         self.counters = LinkCounters()
@@ -175,7 +180,7 @@ class MavlinkLink:
         tx_errors = int(getattr(self.transport, "tx_errors", 0))
         return LinkStats(
             self.name, self.transport.describe(), c.rx_chunks, c.rx_ok, c.rx_bad, c.rx_rejected,
-            c.rx_unhandled, c.rx_errors, c.tx_frames, tx_errors,
+            c.rx_unhandled, c.rx_errors, c.rx_bad_signature, c.tx_frames, tx_errors,
         )
 
     def close(self) -> None:
@@ -267,6 +272,8 @@ class VehicleEndpoint:
                 decoded = link.decoder.feed(chunk.data)
                 if decoded.bad:
                     link.note_bad(decoded.bad_reasons)
+                if decoded.bad_signature:
+                    link.counters.rx_bad_signature += decoded.bad_signature
                 for msg in decoded.messages:
                     link.counters.rx_ok += 1
                     link.log_rx(msg)

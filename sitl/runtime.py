@@ -59,7 +59,7 @@ def build_udp_links(wire: SitlWireConfig) -> dict[str, list[LinkSpec]]:
                 (wire.offboard_remote_host, wire.offboard_remote_base_port + i),
             )
             made.append(t)
-            specs.append(LinkSpec("offboard", t, dict(wire.offboard_streams_hz)))
+            specs.append(LinkSpec("offboard", t, dict(wire.offboard_streams_hz), wire.signing_secret))
             if wire.gcs_enabled:
                 g = UdpTransport(
                     (wire.bind_address, _port(wire.gcs_bind_base_port, i)),
@@ -174,9 +174,11 @@ class SitlRuntime:
         report = self.link_report()
         for entry in report:
             log.info(
-                "link %s (%s): rx_ok=%d rx_bad=%d rx_rejected=%d rx_unhandled=%d rx_errors=%d tx=%d tx_errors=%d",
+                "link %s (%s): rx_ok=%d rx_bad=%d rx_rejected=%d rx_unhandled=%d rx_errors=%d rx_bad_signature=%d "
+                "tx=%d tx_errors=%d",
                 entry["name"], entry["transport"], entry["rx_ok"], entry["rx_bad"], entry["rx_rejected"],
-                entry["rx_unhandled"], entry["rx_errors"], entry["tx_frames"], entry["tx_errors"],
+                entry["rx_unhandled"], entry["rx_errors"], entry["rx_bad_signature"], entry["tx_frames"],
+                entry["tx_errors"],
             )
         try:
             self.stack.close()

@@ -55,6 +55,9 @@ class SitlWireConfig(BaseModel):
     gcs_remote_port: int = Field(default=14550, ge=1, le=65535)
     # Physics steps per socket poll / telemetry tick: 5 ms at 1 kHz keeps 100 Hz ATTITUDE exact.
     chunk_steps: int = Field(default=5, ge=1, le=50)
+    # MAVLink 2 signing on the offboard (companion) links: 64 hex characters or a passphrase (SHA-256).
+    # Default: the companion's own ``link.signing_key`` from the same config file, so both ends agree.
+    signing_key: str | None = None
     offboard_streams_hz: dict[int, float] = Field(default_factory=lambda: dict(OFFBOARD_STREAMS_HZ))
     gcs_streams_hz: dict[int, float] = Field(default_factory=lambda: dict(GCS_STREAMS_HZ))
 
@@ -77,6 +80,21 @@ class SitlWireConfig(BaseModel):
                 raise ValueError(f"{key}: rate must be 0..1000 Hz")
             out[msg_id] = float(rate)
         return {k: v for k, v in out.items() if v > 0}
+
+    @classmethod
+    def from_config(cls, cfg: Any, **overrides: Any) -> "SitlWireConfig":
+        """From a loaded SitlConfig: ``[sitl.wire]``, the signing key falling back to ``[link] signing_key``."""
+        table = dict(cfg.sitl.wire)
+        link_key = (cfg.link or {}).get("signing_key")
+        if table.get("signing_key") is None and link_key:
+            table["signing_key"] = link_key
+        return cls.from_table(table, str(getattr(cfg, "source_path", "<config>")), **overrides)
+
+    @property
+    def signing_secret(self) -> bytes | None:
+        from sitl.mavlink_codec import signing_secret
+
+        return signing_secret(self.signing_key) if self.signing_key else None
 
     @classmethod
     def from_table(cls, table: dict[str, Any] | None, source: str = "<config>", **overrides: Any) -> "SitlWireConfig":

@@ -37,6 +37,7 @@ class LinkSpec:
     name: str
     transport: Transport
     streams_hz: dict[int, float]
+    signing_secret: bytes | None = None  # MAVLink 2 signing on this link (the companion link only)
 
 
 class SitlStack:
@@ -90,6 +91,7 @@ class SitlStack:
                     spec.streams_hz,
                     tlog_path=(run_dir / f"{name}_{spec.name}.tlog") if run_dir is not None else None,
                     unix_epoch_us=unix_epoch_us,
+                    signing_secret=spec.signing_secret,
                 )
                 for spec in links.get(name, [])
             ]

@@ -151,7 +151,11 @@ def start_sitl(tmp: Path, remote_base: int, *extra: str, gcs_remote: int | None 
 
 
 class Client:
-    """A pymavlink ground-side connection on an already-bound port (the SITL sends to it first)."""
+    """A pymavlink ground-side connection on an already-bound port (the SITL sends to it first).
+
+    A reader thread drains the socket all the time, as a real ground station does: a test that pauses must not
+    let the kernel's UDP buffer overflow and silently drop the one COMMAND_ACK it then waits for.
+    """
 
     def __init__(self, sock: socket.socket, target_system: int) -> None:
         port = sock.getsockname()[1]
@@ -159,10 +163,32 @@ class Client:
         self.conn = mavutil.mavlink_connection(
             f"udpin:127.0.0.1:{port}", source_system=245, source_component=191
         )
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.target_system = target_system
         self.port = port
         self._lock = threading.Lock()
         self.statustexts: list[str] = []
+        self._inbox: queue.Queue = queue.Queue()
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._read_loop, daemon=True)
+        self._reader.start()
+
+    def _read_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self.conn.recv_match(blocking=True, timeout=0.1)
+            except Exception:  # socket closed under us at shutdown
+                if self._stop.is_set():
+                    return
+                raise
+            if msg is not None:
+                self._inbox.put(msg)
+
+    def get_nowait(self) -> Any:
+        try:
+            return self._inbox.get_nowait()
+        except queue.Empty:
+            return None
 
     def send(self, msg: Any) -> None:
         with self._lock:
@@ -175,8 +201,9 @@ class Client:
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            msg = self.conn.recv_match(blocking=True, timeout=min(left, 0.5))
-            if msg is None:
+            try:
+                msg = self._inbox.get(timeout=min(left, 0.5))
+            except queue.Empty:
                 continue
             t = msg.get_type()
             if t == "STATUSTEXT":
@@ -198,6 +225,8 @@ class Client:
         self.send(self.conn.mav.set_attitude_target_encode(0, self.target_system, 1, type_mask, q, 0, 0, 0, thrust))
 
     def close(self) -> None:
+        self._stop.set()
+        self._reader.join(timeout=2)
         self.conn.close()
 
 

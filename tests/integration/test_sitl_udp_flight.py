@@ -54,7 +54,7 @@ def drain(client: Client) -> dict[str, object]:
     """Read everything queued; return the newest message of each type (so 'now' is the vehicle's now)."""
     latest: dict[str, object] = {}
     while True:
-        msg = client.conn.recv_match(blocking=False)
+        msg = client.get_nowait()
         if msg is None:
             return latest
         if msg.get_srcSystem() == client.target_system:

@@ -85,7 +85,6 @@ def test_garbage_datagrams_are_dropped_counted_and_the_vehicle_keeps_hold(sitl_w
             sent[dest] += 1
             if k % 200 == 199:
                 time.sleep(0.02)  # ~10k datagrams/s at most: a flood, not a kernel-buffer overflow test
-                chaser.conn.recv_match(blocking=False)
         # Even a valid packet from another port does not move the latched remote (PX4 latches once).
         junk.sendto(valid_frames(chaser)[4], targets[0])
         junk.settimeout(1.0)
