@@ -518,11 +518,11 @@ class VehicleEndpoint:
 
     def _heartbeat(self, link: MavlinkLink, boot_ms: int, truth: Any) -> MAVLinkMessage:
         c = self.commander
+        # As PX4's HEARTBEAT stream: custom mode always, stabilize while attitude control runs (every mode
+        # flown here), auto in the AUTO.* modes (PX4's flag_control_auto_enabled), armed when armed.
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if c.mode is FlightMode.OFFBOARD:
-            base |= M.MAV_MODE_FLAG_GUIDED_ENABLED
-        else:
-            base |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+        if c.mode is not FlightMode.OFFBOARD:
+            base |= M.MAV_MODE_FLAG_AUTO_ENABLED
         if c.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
         if c.failsafe:

@@ -196,3 +196,22 @@ def test_offboard_loss_holds_then_lands_then_disarms_on_the_ground(cfg):
         hb = [m for m in c.read() if m.get_type() == "HEARTBEAT"]
         assert not hb[-1].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
         assert sim.world.truth("chaser").position[2] < 0.3
+
+
+def test_param_read_by_name_and_index_and_command_int(cfg):
+    with LockstepSitl(cfg, 1) as sim:
+        c = PipeClient(sim, "chaser", 1)
+        c.send(c._out.param_request_read_encode(1, 1, b"MPC_THR_HOVER", -1))
+        c.send(c._out.param_request_read_encode(1, 1, b"", 0))
+        c.send(c._out.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1))
+        sim.advance(0.01)
+        pv = [m for m in c.read() if m.get_type() == "PARAM_VALUE"]
+        assert [(p.param_id, p.param_index) for p in pv] == [("MPC_THR_HOVER", 3), ("COM_OF_LOSS_T", 0)]
+        assert pv[0].param_value == pytest.approx(cfg.vehicle("chaser").hover_thrust)
+        c.send(c._out.command_int_encode(1, 1, 0, M.MAV_CMD_DO_SET_MODE, 0, 0, 1, 4, 6, 0, 0, 0, 0))
+        sim.advance(0.01)
+        acks = [m for m in c.read() if m.get_type() == "COMMAND_ACK"]
+        assert len(acks) == 1 and acks[0].result == M.MAV_RESULT_ACCEPTED
+        assert sim.stack.endpoints["chaser"].commander.mode.label == "AUTO.LAND"
+        assert c.command(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1).result == M.MAV_RESULT_ACCEPTED
+        assert any(m.get_type() == "AUTOPILOT_VERSION" for m in c.received)

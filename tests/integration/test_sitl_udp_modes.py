@@ -121,7 +121,7 @@ def test_offboard_needs_recent_setpoints_with_thrust_and_loss_falls_back_to_hold
     ack = chaser.set_mode(6)
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     hb = chaser.recv("HEARTBEAT", 5, lambda m: m.custom_mode == OFFBOARD)
-    assert hb is not None and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb is not None and hb.base_mode == 1 | 16 | 128  # custom mode | stabilize | armed
 
     # Keep streaming but with THROTTLE_IGNORE: that does not keep OFFBOARD alive either.
     s.type_mask = 7 | 64
