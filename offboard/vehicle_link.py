@@ -163,8 +163,13 @@ class VehicleLink:
         signing_key: str | None = None,
         link_timeout_s: float = LINK_TIMEOUT_S,
         wall_clock: Callable[[], float] = time.monotonic,
+        transport: object | None = None,
     ) -> None:
-        """Opens (binds) the socket or device only; no waits. ``connection`` as ``udpin:127.0.0.1:14540``."""
+        """Opens (binds) the socket or device only; no waits. ``connection`` as ``udpin:127.0.0.1:14540``.
+
+        ``transport`` replaces the one the connection string would open: any stream transport with ``recv()``,
+        ``send()``, ``close()`` and ``stream = True`` (the lockstep runner's in-memory pipe); ``connection`` then
+        only names the link in logs."""
         for name, value in (("source_system", source_system), ("source_component", source_component),
                             ("target_system", target_system)):
             if not 1 <= int(value) <= 255:
@@ -175,9 +180,14 @@ class VehicleLink:
         self.target_system = int(target_system)
         self.link_timeout_s = float(link_timeout_s)
         self._wall = wall_clock
-        self.endpoint = parse_connection(connection)
-        self._kind = self.endpoint.kind
-        self._transport = open_transport(self.endpoint)
+        if transport is None:
+            self.endpoint = parse_connection(connection)
+            self._kind = self.endpoint.kind
+            self._transport = open_transport(self.endpoint)
+        else:
+            self.endpoint = None
+            self._kind = "stream"
+            self._transport = transport
         self._stream = self._transport.stream
         # UDP: where frames go (None until latched for udpin); streams have one fixed peer
         self._peer: tuple[str, int] | None = (

@@ -170,3 +170,45 @@ def test_link_over_a_serial_port():
 def test_missing_serial_device_is_a_clear_error():
     with pytest.raises(OSError):
         VehicleLink("/dev/does-not-exist-dock,57600", 245, 191, 1)
+
+
+class SocketPairTransport:
+    """An injected stream transport (as the lockstep runner's in-memory pipe would be), on a real socketpair."""
+
+    stream = True
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock = sock
+        self.sock.setblocking(False)
+
+    def recv(self):
+        try:
+            data = self.sock.recv(65536)
+        except BlockingIOError:
+            return None
+        return (data, "pipe") if data else None
+
+    def send(self, buf: bytes) -> bool:
+        self.sock.sendall(buf)
+        return True
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def test_link_over_an_injected_stream_transport():
+    ours, theirs = socket.socketpair()
+    link = VehicleLink("pipe:chaser", 245, 191, 1, transport=SocketPairTransport(ours))
+    theirs.setblocking(False)
+    try:
+        def read() -> bytes:
+            try:
+                return theirs.recv(65536)
+            except BlockingIOError:
+                return b""
+
+        exercise(link, StreamAutopilot(theirs.sendall, read))
+        assert link.endpoint is None
+    finally:
+        link.close()
+        theirs.close()
