@@ -62,6 +62,28 @@ class TargetPublisher:
             self._publish(encode(state))
 
 
+class TargetCompanion:
+    """One cycle at a time: heartbeat, rates, telemetry -> published samples. Clock-agnostic (wall or sim)."""
+
+    def __init__(self, link: VehicleLink, publisher: TargetPublisher, clock: Callable[[], float] = time.monotonic) -> None:
+        self.link = link
+        self.publisher = publisher
+        self._clock = clock
+        self._last_heartbeat = -np.inf
+        self._rates_requested = False
+
+    def step(self) -> None:
+        now = self._clock()
+        if now - self._last_heartbeat >= 1.0:
+            self.link.send_heartbeat()
+            self._last_heartbeat = now
+        for item in self.link.poll():
+            self.publisher.handle(item)
+        if self.link.connected and not self._rates_requested:
+            self.link.request_rates({32: 50.0, 31: 50.0})
+            self._rates_requested = True
+
+
 def run_target(
     cfg: OffboardConfig,
     connection: str,
@@ -84,22 +106,13 @@ def run_target(
         prefix = f"{cfg.zenoh.key_prefix}/{name}"
         zenoh.declare_liveliness(f"{prefix}/alive")
         publisher = TargetPublisher(cfg, name, zenoh.publisher(f"{prefix}/state"))
-        last_heartbeat = -np.inf
-        rates_requested = False
+        companion = TargetCompanion(link, publisher)
         while not stop.is_set():
-            now = time.monotonic()
+            companion.step()
             if health is not None:
-                health.beat(now)
-            if now - last_heartbeat >= 1.0:
-                link.send_heartbeat()
-                last_heartbeat = now
-            for item in link.poll():
-                publisher.handle(item)
+                health.beat(time.monotonic())
             if vehicle_clock is not None:
                 vehicle_clock.time_s = publisher.vehicle_time_s
-            if link.connected and not rates_requested:
-                link.request_rates({32: 50.0, 31: 50.0})
-                rates_requested = True
             time.sleep(0.001)
         return {"published": publisher.seq, "link": dict(link.counters)}
     finally:
