@@ -28,7 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_scenario(cfg: OffboardConfig, target_velocity: np.ndarray, disturbance: np.ndarray, substep: float,
-                 duration_s: float = 10.0) -> tuple[Planner, list[float], list[list[tuple[Subproblem, float, str]]], list]:
+                 duration_s: float = 10.0) -> tuple[Planner, list[float], list[list[tuple[Subproblem, float, str]]],
+                                                    list]:
     planner = Planner(cfg)
     pc = cfg.planner
     N = pc.horizon
@@ -83,7 +84,8 @@ def cvxpy_subproblem(scp: ScpProblem, sub: Subproblem):
     cons = [
         P_all[1:] == P_all[:-1] + 0.5 * dt * (V_all[:-1] + V_all[1:]),
         V_all[1:] == V_all[:-1] + dt * acc + NUv,
-        S_all[1:] == cp.multiply(np.tile(mdl.alpha, (N, 1)), S_all[:-1]) + cp.multiply(np.tile(1 - mdl.alpha, (N, 1)), Uv),
+        S_all[1:] == (cp.multiply(np.tile(mdl.alpha, (N, 1)), S_all[:-1])
+                      + cp.multiply(np.tile(1 - mdl.alpha, (N, 1)), Uv)),
         Uv >= sub.u_lo, Uv <= sub.u_hi,
         cp.norm(Vv, 2, axis=1) <= scp.cfg.planner.max_speed,
         sig >= 0, s_obs >= 0, s_col >= 0,
@@ -115,7 +117,13 @@ def main() -> int:
     ap.add_argument("--substep", type=float, default=0.01)
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
+    import warnings
+
     import cvxpy as cp
+
+    # CVXPY notes once that cp.multiply by constant arrays falls back to its SciPy canonicalisation backend;
+    # that is part of what is being measured, not something to act on.
+    warnings.filterwarnings("ignore", message=".*CPP backend.*")
 
     base = load_offboard_config(args.config)
     narrow = load_offboard_config(args.config, {"docking": {"cone_half_angle_deg": 10.0}})

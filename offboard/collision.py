@@ -47,15 +47,18 @@ def vehicle_collision_shapes(arm_length: float) -> tuple[Primitive, ...]:
     shapes = [Primitive("box", (half_xy, half_xy, BOX_HALF_Z), (0.0, 0.0, 0.0))]
     r = arm_length / math.sqrt(2.0)
     for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
-        shapes.append(Primitive("cylinder", (ROTOR_RADIUS_PER_ARM * arm_length, ROTOR_HALF_HEIGHT), (sx * r, sy * r, ROTOR_Z)))
+        size = (ROTOR_RADIUS_PER_ARM * arm_length, ROTOR_HALF_HEIGHT)
+        shapes.append(Primitive("cylinder", size, (sx * r, sy * r, ROTOR_Z)))
     return tuple(shapes)
+
+
+def _fmt(values: tuple[float, ...]) -> str:
+    return " ".join(f"{float(v):.9g}" for v in values)
 
 
 def _mjcf(shapes_c: tuple[Primitive, ...], shapes_t: tuple[Primitive, ...]) -> str:
     def geoms(shapes: tuple[Primitive, ...]) -> str:
-        return "".join(
-            f'<geom type="{s.kind}" size="{" ".join(map(str, s.size))}" pos="{" ".join(map(str, s.pos))}"/>' for s in shapes
-        )
+        return "".join(f'<geom type="{s.kind}" size="{_fmt(s.size)}" pos="{_fmt(s.pos)}"/>' for s in shapes)
 
     return (
         "<mujoco><worldbody>"

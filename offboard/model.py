@@ -122,7 +122,8 @@ class ReducedModel:
     def acceleration_jacobian(self, m: np.ndarray) -> np.ndarray:
         """d acc / d m, shape (..., 3, 3) (columns: phi, theta, a_T)."""
         dphi, dtheta = thrust_direction_jacobian(m[..., 0], m[..., 1])
-        return np.stack([m[..., 2, None] * dphi, m[..., 2, None] * dtheta, thrust_direction(m[..., 0], m[..., 1])], axis=-1)
+        d = thrust_direction(m[..., 0], m[..., 1])
+        return np.stack([m[..., 2, None] * dphi, m[..., 2, None] * dtheta, d], axis=-1)
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         x = np.asarray(x, float)

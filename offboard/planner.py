@@ -67,7 +67,8 @@ class Planner:
         self.last_result: ScpResult | None = None
 
     # ------------------------------------------------------------------ inputs
-    def _validate(self, chaser: ChaserEstimate, target: TargetPrediction, phase: Phase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _validate(self, chaser: ChaserEstimate, target: TargetPrediction,
+                  phase: Phase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if not isinstance(phase, Phase):
             raise PlannerInputError(f"phase: expected a Phase, got {phase!r}")
         x0 = chaser.as_state()

@@ -182,7 +182,8 @@ class ScpProblem:
         const_vals.append((pat.add(rv[1:], self.iV[:-1]), -np.ones(3 * (N - 1))))
         const_vals.append((pat.add(rv, self.iNU), -np.ones(3 * N)))
         # (k, i, j) entries: row rv[k, i], column s_{k}[j] / u_k[j]
-        self.sl_js = pat.add(np.broadcast_to(rv[1:, :, None], (N - 1, 3, 3)), np.broadcast_to(self.iS[:-1, None, :], (N - 1, 3, 3)))
+        self.sl_js = pat.add(np.broadcast_to(rv[1:, :, None], (N - 1, 3, 3)),
+                             np.broadcast_to(self.iS[:-1, None, :], (N - 1, 3, 3)))
         self.sl_ju = pat.add(np.broadcast_to(rv[:, :, None], (N, 3, 3)), np.broadcast_to(self.iU[:, None, :], (N, 3, 3)))
         # lag rows: s_{k+1} - alpha s_k - (1 - alpha) u_k = 0
         rs = r + np.arange(3 * N).reshape(N, 3)
@@ -202,7 +203,8 @@ class ScpProblem:
         # obstacle rows: -n'p_k - s_obs <= -(offset)
         self.r_obs = r + np.arange(n_obs * N).reshape(n_obs, N)
         r += n_obs * N
-        self.sl_obs = pat.add(np.broadcast_to(self.r_obs[:, :, None], (n_obs, N, 3)), np.broadcast_to(self.iP[None], (n_obs, N, 3)))
+        self.sl_obs = pat.add(np.broadcast_to(self.r_obs[:, :, None], (n_obs, N, 3)),
+                              np.broadcast_to(self.iP[None], (n_obs, N, 3)))
         const_vals.append((pat.add(self.r_obs, self.iSOBS), -np.ones(n_obs * N)))
         # chaser-target distance rows: -g'p_k - s_col <= -(offset)
         self.r_col = r + np.arange(N)
@@ -212,7 +214,8 @@ class ScpProblem:
         # slacks >= 0
         self.r_slack = r + np.arange(Kc + 2)
         r += Kc + 2
-        const_vals.append((pat.add(self.r_slack, np.concatenate([self.iSIG, [self.iSOBS, self.iSCOL]])), -np.ones(Kc + 2)))
+        slack_cols = np.concatenate([self.iSIG, [self.iSOBS, self.iSCOL]])
+        const_vals.append((pat.add(self.r_slack, slack_cols), -np.ones(Kc + 2)))
         self.r_nonneg = r - self.r_zero
         # speed SOC per knot: (Vmax, v_k)
         self.r_speed = r + np.arange(4 * N).reshape(N, 4)

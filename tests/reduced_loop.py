@@ -106,7 +106,8 @@ def run_reduced_loop(cfg: OffboardConfig, target_velocity: np.ndarray | None = N
             above = -float(e @ axis) >= 0.0  # the chaser's interface on the approach side of the target's
             if above and np.linalg.norm(e) <= cfg.docking.eps_p and np.linalg.norm(dv) <= cfg.docking.eps_v:
                 return LoopResult(True, ts, min_obs, cone_since, max(max_viol, 0.0), float(np.linalg.norm(e)),
-                                  float(np.linalg.norm(dv)), plans, planner.fallback_count, max_solve, in_limits, min_ct)
+                                  float(np.linalg.norm(dv)), plans, planner.fallback_count, max_solve, in_limits,
+                                  min_ct)
     pt = pt0 + (t + pc.dt) * vt
     e = (x[0:3] + ci) - (pt + ti)
     return LoopResult(False, None, min_obs, cone_since, max(max_viol, 0.0), float(np.linalg.norm(e)),

@@ -26,7 +26,8 @@ def planner() -> Planner:
 
 def prediction(p=(1.0, 0.0, 1.0), v=(0.0, 0.0, 0.0), t0=0.0) -> TargetPrediction:
     k = np.arange(N + 1)[:, None] * DT
-    return TargetPrediction(t0=t0, dt=DT, positions=np.asarray(p) + k * np.asarray(v), velocities=np.tile(v, (N + 1, 1)))
+    return TargetPrediction(t0=t0, dt=DT, positions=np.asarray(p) + k * np.asarray(v),
+                            velocities=np.tile(v, (N + 1, 1)))
 
 
 def estimate(p=(-2.5, 0.0, 1.5), v=(0.0, 0.0, 0.0), roll=0.0, pitch=0.0, a_T=9.81, w=(0.0, 0.0, 0.0)) -> ChaserEstimate:

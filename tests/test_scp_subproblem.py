@@ -84,7 +84,8 @@ def test_solution_satisfies_exact_rows_limits_trust_region_and_speed(scp, cfg):
     # obstacle half-spaces at every knot (nominal straight through: the normals come from the nominal)
     assert np.all(np.einsum("oki,ki->ok", sub.obs_normal, p[1:]) >= sub.obs_offset - r.x[scp.iSOBS] - tol)
     # linearised velocity rows with the virtual control
-    acc_lin = sub.acc_bar + np.einsum("kij,kj->ki", sub.jac_s, s[:-1] - X[:-1, 6:9]) + np.einsum("kij,kj->ki", sub.jac_u, Uz - U)
+    acc_lin = (sub.acc_bar + np.einsum("kij,kj->ki", sub.jac_s, s[:-1] - X[:-1, 6:9])
+               + np.einsum("kij,kj->ki", sub.jac_u, Uz - U))
     np.testing.assert_allclose(v[1:], v[:-1] + dt * acc_lin + nu, atol=tol)
 
 
