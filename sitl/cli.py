@@ -146,11 +146,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             v[f"{info.link}_remote"] = list(info.remote)
         if args.run_dir is not None:
             ready["run_dir"] = str(args.run_dir)
-        _emit("READY", ready)
-        if args.ready_file is not None:
+        if args.ready_file is not None:  # the file first: whoever reads READY may look for the file at once
             tmp = args.ready_file.with_suffix(args.ready_file.suffix + ".tmp")
             tmp.write_text(json.dumps(ready))
             tmp.replace(args.ready_file)
+        _emit("READY", ready)
         log.info("dock-sitl listening: %s", "; ".join(
             f"{i.vehicle}/{i.link} {i.local[0]}:{i.local[1]} -> {i.remote[0]}:{i.remote[1]}" for i in runtime.listen))
         stats = runtime.run(stop, duration_s=args.duration)
