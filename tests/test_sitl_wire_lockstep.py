@@ -215,3 +215,21 @@ def test_param_read_by_name_and_index_and_command_int(cfg):
         assert sim.stack.endpoints["chaser"].commander.mode.label == "AUTO.LAND"
         assert c.command(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1).result == M.MAV_RESULT_ACCEPTED
         assert any(m.get_type() == "AUTOPILOT_VERSION" for m in c.received)
+
+
+def test_hover_thrust_through_the_wire_holds_altitude_within_5_cm_over_5_s():
+    cfg = load_sitl_config(CONFIG, overrides={"wind": {"sigma": 0.0}, "sitl": {"position_noise_std": 0.0}})
+    with LockstepSitl(cfg, 1) as sim:
+        c = PipeClient(sim, "chaser", 1)
+        c.setpoint(LEVEL_EAST, cfg.vehicle("chaser").hover_thrust)
+        sim.advance(0.05)
+        assert c.command(M.MAV_CMD_DO_SET_MODE, 129, 6).result == M.MAV_RESULT_ACCEPTED
+        sim.advance(0.5)  # let the hold-to-attitude hand-over settle
+        c.read()
+        for _ in range(100):  # 5 s at 20 Hz
+            c.setpoint(LEVEL_EAST, cfg.vehicle("chaser").hover_thrust)
+            sim.advance(0.05)
+        lpn = [m for m in c.read() if m.get_type() == "LOCAL_POSITION_NED"]
+        assert sim.stack.endpoints["chaser"].commander.mode.label == "OFFBOARD"
+    assert lpn[-1].time_boot_ms - lpn[0].time_boot_ms >= 4900
+    assert abs(lpn[-1].z - lpn[0].z) <= 0.05
