@@ -1,0 +1,1 @@
+"""Console commands of the experiments package (``dock-plot``, ``dock-campaign``)."""

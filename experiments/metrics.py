@@ -1,0 +1,271 @@
+"""Per-trial metrics from SITL truth (never from the companion's own estimates), plus planner figures.
+
+Definitions (all times SITL time; "the manoeuvre" = from the chaser's first OFFBOARD entry to capture, or to the
+end of the truth log when it never docked):
+
+- dock time: capture time minus the chaser's first OFFBOARD entry (the paper times the manoeuvre, not the boot).
+- peak cone violation (paper, deg): with a = docking axis (unit; the approach direction) and
+  r = p_chaser_interface - p_target_interface (truth ``dock_dp``), the approach angle is
+  angle(-a, r); the violation is max(0, approach angle - cone half angle), maxed over the samples where the
+  cone is active. The cone is active from the first sample of the manoeuvre whose lateral distance
+  |r - (r.a) a| is under ``planner.cone_lateral_threshold`` until capture (latched, as the planner latches it).
+- control energy, both forms, with u = (roll_cmd rad, pitch_cmd rad, a_cmd m/s^2) decoded from the
+  SET_ATTITUDE_TARGET frames the SITL received (a_cmd = normalised thrust * max_thrust_per_mass), each held until
+  the next (zero-order hold, as the SITL flies them) and integrated over the time the chaser is in OFFBOARD
+  during the manoeuvre:
+  ``energy`` = the paper's E = sum ||u||^2 dt; ``energy_hover_deviation`` = sum ||u - u_hover||^2 dt with
+  u_hover = (0, 0, g). The paper's form is dominated by g^2 * duration; the second shows control effort.
+- obstacle clearance: min over the manoeuvre and over obstacles of |p_chaser - c| (centre to centre; the
+  planner keeps this >= planner.clearance = R_o + r_safe, the paper's 0.5 m line), and the same minus the
+  obstacle radius (distance from the chaser's centre to the sphere's surface).
+- peak speed: max |v_chaser| over the manoeuvre. Terminal errors: |dock_dp|, |dock_dv| interpolated to the
+  capture time from the samples before it (what the SITL's capture check compared with eps_p, eps_v).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from experiments.run_folder import PlanRecord, RunFolder, Truth
+from offboard.config import OffboardConfig
+
+
+class Outcome(str, enum.Enum):
+    DOCKED = "docked"
+    COLLISION = "collision"        # the SITL reported a collision and the pair never docked
+    INSTABILITY = "instability"    # MuJoCo reset the state
+    LANDED = "landed"              # the chaser ended on the ground
+    FAILSAFE = "failsafe"          # the chaser's commander left OFFBOARD by a failsafe
+    NO_OFFBOARD = "no_offboard"    # the chaser never entered OFFBOARD
+    TIMEOUT = "timeout"            # flew the whole log without capture
+
+
+@dataclass(frozen=True)
+class PlannerMetrics:
+    plans: int
+    solve_ms_median: float | None   # per SCP iteration (one Clarabel solve each)
+    solve_ms_p95: float | None
+    solve_ms_max: float | None
+    replan_ms_median: float | None  # whole replan (all iterations + setup), wall time
+    replan_ms_p95: float | None
+    iterations_mean: float | None
+    iterations_max: int
+    fallbacks: int
+
+
+@dataclass(frozen=True)
+class TrialMetrics:
+    docked: bool
+    outcome: str                     # an Outcome value
+    capture_time_s: float | None
+    offboard_start_s: float | None
+    dock_time_s: float | None
+    cone_active_from_s: float | None
+    peak_cone_violation_deg: float
+    energy: float                    # paper's E = sum ||u||^2 dt
+    energy_hover_deviation: float    # sum ||u - (0, 0, g)||^2 dt
+    min_obstacle_distance_m: float | None    # chaser centre to obstacle centre
+    min_obstacle_clearance_m: float | None   # ... minus the obstacle radius
+    collisions: int
+    peak_speed_mps: float
+    terminal_dp_m: float | None
+    terminal_dv_mps: float | None
+    planner: PlannerMetrics | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Flat, JSON/CSV-ready (planner fields prefixed ``planner_``; missing values are None)."""
+        out = asdict(self)
+        planner = out.pop("planner") or {k: None for k in PlannerMetrics.__dataclass_fields__}
+        out.update({f"planner_{k}": v for k, v in planner.items()})
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+
+
+# ---- vectorised geometry ------------------------------------------------------------------------------------
+
+
+def body_z_enu(q_enu_flu: np.ndarray) -> np.ndarray:
+    """(N, 3) body z axis in the world for (N, 4) quaternions w,x,y,z body FLU -> world ENU."""
+    w, x, y, z = (q_enu_flu[:, i] for i in range(4))
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)
+
+
+def body_z_enu_from_ned_frd(q_ned_frd: np.ndarray) -> np.ndarray:
+    """(N, 3) FLU body z axis in ENU for (N, 4) MAVLink quaternions (FRD body -> NED world)."""
+    w, x, y, z = (q_ned_frd[:, i] for i in range(4))
+    d_ned = -np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)  # -z_FRD = z_FLU
+    return np.stack([d_ned[:, 1], d_ned[:, 0], -d_ned[:, 2]], axis=1)
+
+
+def tilt_from_body_z(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(roll, pitch) of the planner's model from the body z axis (vectorised offboard.frames.tilt_from_attitude)."""
+    pitch = np.arctan2(d[:, 0], np.hypot(d[:, 1], d[:, 2]))
+    roll = np.arctan2(-d[:, 1], d[:, 2])
+    return roll, pitch
+
+
+def approach_geometry(dock_dp: np.ndarray, axis) -> tuple[np.ndarray, np.ndarray]:
+    """(approach angle rad, lateral distance m) of interface offsets r = dock_dp against the docking axis."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    along = dock_dp @ a
+    lateral = np.linalg.norm(dock_dp - along[:, None] * a[None, :], axis=1)
+    norm = np.linalg.norm(dock_dp, axis=1)
+    cos = np.divide(-along, norm, out=np.ones_like(norm), where=norm > 1e-12)
+    return np.arccos(np.clip(cos, -1.0, 1.0)), lateral
+
+
+def commanded_inputs(truth: Truth, max_thrust_per_mass: float, vehicle: str = "chaser") -> tuple[np.ndarray, np.ndarray]:
+    """(times, (M, 3) u = roll_cmd, pitch_cmd, a_cmd) of the SET_ATTITUDE_TARGET frames the SITL received."""
+    times, payload = truth.commands.select(vehicle, "set_attitude_target")
+    if len(times) == 0:
+        return times, np.zeros((0, 3))
+    q = payload[:, :4]
+    roll, pitch = tilt_from_body_z(body_z_enu_from_ned_frd(q / np.linalg.norm(q, axis=1, keepdims=True)))
+    return times, np.stack([roll, pitch, payload[:, 4] * max_thrust_per_mass], axis=1)
+
+
+def mode_intervals(truth: Truth, vehicle: str, mode: str, end_s: float) -> list[tuple[float, float]]:
+    """[start, stop) intervals during which ``vehicle`` was in ``mode``, clipped at ``end_s``."""
+    out: list[tuple[float, float]] = []
+    start: float | None = None
+    for m in truth.modes:
+        if m.vehicle != vehicle:
+            continue
+        if m.mode == mode and start is None:
+            start = m.time_s
+        elif m.mode != mode and start is not None:
+            out.append((start, m.time_s))
+            start = None
+    if start is not None:
+        out.append((start, end_s))
+    return [(a, min(b, end_s)) for a, b in out if a < end_s]
+
+
+def zoh_integral(times: np.ndarray, values: np.ndarray, intervals: list[tuple[float, float]]) -> float:
+    """Integral of a zero-order-held signal (value k holds from times[k] to times[k+1]) over the intervals."""
+    if len(times) == 0:
+        return 0.0
+    total = 0.0
+    for a, b in intervals:
+        edges = np.clip(np.append(times, b), a, b)
+        total += float(np.sum(values * np.diff(edges)))
+    return total
+
+
+# ---- the metrics ----------------------------------------------------------------------------------------------
+
+
+def _outcome(truth: Truth, offboard_start: float | None) -> Outcome:
+    if truth.capture_time_s is not None:
+        return Outcome.DOCKED
+    if truth.collisions:
+        return Outcome.COLLISION
+    if truth.events_of("instability"):
+        return Outcome.INSTABILITY
+    if offboard_start is None:
+        return Outcome.NO_OFFBOARD
+    if any(e.text.startswith("chaser landed") for e in truth.events_of("landed")):
+        return Outcome.LANDED
+    if any(e.text.startswith("chaser: failsafe") for e in truth.events):
+        return Outcome.FAILSAFE
+    return Outcome.TIMEOUT
+
+
+def _pct(values: np.ndarray, q: float) -> float | None:
+    return float(np.percentile(values, q)) if len(values) else None
+
+
+def planner_metrics(plans: tuple[PlanRecord, ...]) -> PlannerMetrics:
+    solve = 1e3 * np.array([s for p in plans for s in p.solve_times_s], dtype=float)
+    replan = 1e3 * np.array([p.replan_s for p in plans if math.isfinite(p.replan_s)], dtype=float)
+    iters = np.array([p.iterations for p in plans], dtype=float)
+    return PlannerMetrics(
+        plans=len(plans),
+        solve_ms_median=_pct(solve, 50),
+        solve_ms_p95=_pct(solve, 95),
+        solve_ms_max=float(solve.max()) if len(solve) else None,
+        replan_ms_median=_pct(replan, 50),
+        replan_ms_p95=_pct(replan, 95),
+        iterations_mean=float(iters.mean()) if len(iters) else None,
+        iterations_max=int(iters.max()) if len(iters) else 0,
+        fallbacks=sum(1 for p in plans if p.fallback != "NONE"),
+    )
+
+
+def _at_capture(t: np.ndarray, values: np.ndarray, capture: float) -> np.ndarray:
+    """``values`` at the capture time from samples taken before it only: the weld acts at once, so samples after
+    capture describe the latched pair, not the approach (linear extrapolation from the last two samples)."""
+    k = int(np.searchsorted(t, capture, side="right")) - 1
+    if k < 1 or t[k] == capture:
+        return values[max(k, 0)]
+    slope = (values[k] - values[k - 1]) / (t[k] - t[k - 1])
+    return values[k] + slope * (capture - t[k])
+
+
+def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
+    """Metrics of one trial (see the module docstring for every definition)."""
+    truth = run.truth
+    t = truth.t
+    if len(t) == 0:
+        raise ValueError(f"{run.path}: the truth log has no samples")
+    offboard_start = truth.first_mode_entry("chaser", "OFFBOARD")
+    capture = truth.capture_time_s
+    end = capture if capture is not None else float(t[-1])
+    start = offboard_start if offboard_start is not None else float(t[0])
+    window = (t >= start) & (t <= end)
+    if not window.any():
+        window = t <= end
+
+    angle, lateral = approach_geometry(truth.dock_dp, cfg.docking.axis)
+    candidates = np.flatnonzero(window & (lateral < cfg.planner.cone_lateral_threshold))
+    cone_from: float | None = None
+    violation = 0.0
+    if len(candidates):
+        cone_from = float(t[candidates[0]])
+        active = window & (t >= cone_from)
+        excess = np.degrees(angle[active]) - cfg.docking.cone_half_angle_deg
+        violation = float(max(0.0, excess.max()))
+
+    g = cfg.world.gravity
+    times, u = commanded_inputs(truth, cfg.vehicles.chaser.max_thrust_per_mass)
+    flying = mode_intervals(truth, "chaser", "OFFBOARD", end) if offboard_start is not None else []
+    energy = zoh_integral(times, np.sum(u * u, axis=1), flying)
+    dev = u - np.array([0.0, 0.0, g])
+    energy_dev = zoh_integral(times, np.sum(dev * dev, axis=1), flying)
+
+    min_dist = min_clear = None
+    if cfg.world.obstacles:
+        p = truth.chaser.pos[window]
+        dists = [(np.linalg.norm(p - np.asarray(o.center), axis=1).min(), o.radius) for o in cfg.world.obstacles]
+        d, r = min(dists, key=lambda dr: dr[0] - dr[1])
+        min_dist = float(min(dd for dd, _ in dists))
+        min_clear = float(d - r)
+
+    terminal_dp = terminal_dv = None
+    if capture is not None:
+        terminal_dp = float(np.linalg.norm(_at_capture(t, truth.dock_dp, capture)))
+        terminal_dv = float(np.linalg.norm(_at_capture(t, truth.dock_dv, capture)))
+
+    return TrialMetrics(
+        docked=capture is not None,
+        outcome=_outcome(truth, offboard_start).value,
+        capture_time_s=capture,
+        offboard_start_s=offboard_start,
+        dock_time_s=(capture - offboard_start) if capture is not None and offboard_start is not None else None,
+        cone_active_from_s=cone_from,
+        peak_cone_violation_deg=violation,
+        energy=energy,
+        energy_hover_deviation=energy_dev,
+        min_obstacle_distance_m=min_dist,
+        min_obstacle_clearance_m=min_clear,
+        collisions=len(truth.collisions),
+        peak_speed_mps=float(np.linalg.norm(truth.chaser.vel[window], axis=1).max()),
+        terminal_dp_m=terminal_dp,
+        terminal_dv_mps=terminal_dv,
+        planner=planner_metrics(run.offboard.plans) if run.offboard is not None else None,
+    )
