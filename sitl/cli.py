@@ -60,13 +60,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", type=Path, default=None, help="folder for truth log, .tlogs and link stats")
     p.add_argument("--duration", type=float, default=None, help="stop after this much sim time (s)")
     p.add_argument("--bind-address", default=None, help="address every link binds (default: sitl.bind_address)")
-    p.add_argument("--offboard-bind-base-port", type=int, default=None, help="offboard link of vehicle i binds base+i (14580; 0 = ephemeral)")
+    p.add_argument("--offboard-bind-base-port", "--base-port-offboard", dest="offboard_bind_base_port", type=int, default=None, help="offboard link of vehicle i binds base+i (14580; 0 = ephemeral)")
     p.add_argument("--offboard-remote-base-port", type=int, default=None, help="offboard link of vehicle i first sends to base+i (14540)")
     p.add_argument("--offboard-remote-host", default=None, help="host the offboard links first send to (127.0.0.1)")
     p.add_argument("--offboard-remote", type=_address, default=None, help="HOST:BASEPORT shorthand for the two above")
-    p.add_argument("--gcs-bind-base-port", type=int, default=None, help="GCS link of vehicle i binds base+i (18570; 0 = ephemeral)")
+    p.add_argument("--gcs-bind-base-port", "--base-port-gcs", dest="gcs_bind_base_port", type=int, default=None, help="GCS link of vehicle i binds base+i (18570; 0 = ephemeral)")
     p.add_argument("--gcs-remote-port", type=int, default=None, help="GCS links first send to this port (14550)")
     p.add_argument("--gcs-remote-host", default=None)
+    p.add_argument("--gcs-remote", type=_address, default=None, help="HOST:PORT shorthand for the two above")
     p.add_argument("--no-gcs", action="store_true", help="do not open the GCS links")
     p.add_argument("--signing-key", default=None,
                    help="MAVLink 2 signing on the offboard links (default: [link] signing_key of the config)")
@@ -101,6 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"dock-sitl: {exc}", file=sys.stderr)
         return 2
     remote_host, remote_base = args.offboard_remote if args.offboard_remote else (None, None)
+    gcs_host, gcs_port = args.gcs_remote if args.gcs_remote else (None, None)
     try:
         wire = SitlWireConfig.from_config(
             cfg,
@@ -109,8 +111,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             offboard_remote_base_port=args.offboard_remote_base_port or remote_base,
             offboard_remote_host=args.offboard_remote_host or remote_host,
             gcs_bind_base_port=args.gcs_bind_base_port,
-            gcs_remote_port=args.gcs_remote_port,
-            gcs_remote_host=args.gcs_remote_host,
+            gcs_remote_port=args.gcs_remote_port or gcs_port,
+            gcs_remote_host=args.gcs_remote_host or gcs_host,
             gcs_enabled=False if args.no_gcs else None,
             signing_key=args.signing_key,
         )
