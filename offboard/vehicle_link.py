@@ -287,6 +287,10 @@ class VehicleLink:
             self._mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
         for msg in msgs:
             mtype = msg.get_type()
+            if mtype.startswith("UNKNOWN"):
+                # pymavlink hands back ids it has no definition for without a CRC check: junk, not a frame.
+                self.counters.rx_junk += 1
+                continue
             if mtype == "BAD_DATA":
                 if "signature" in str(getattr(msg, "reason", "")).lower():
                     self.counters.rx_bad_signature += 1

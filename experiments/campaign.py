@@ -1,0 +1,370 @@
+"""Monte-Carlo campaigns: cases x seeded trials, each a lockstep trial, on a process pool or a Dask cluster.
+
+A campaign file (TOML) names a scenario config and lists cases, each a nested override of that config plus the
+paper's numbers for the same case (for the side-by-side table)::
+
+    [campaign]
+    name = "wind-table"
+    config = "../paper.toml"
+    trials = 10
+    first_seed = 1
+
+    [[campaign.cases]]
+    label = "sigma 0.1"
+    overrides = { wind = { sigma = 0.1 } }
+    paper = { dock_time_s = 5.68, peak_cone_violation_deg = 0.0, energy = 1.24 }
+
+A trial is a pure function of (config, overrides, seed): the executor only decides where it runs, so a process
+pool and a Dask cluster give identical results.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import os
+import sys
+import time
+import tomllib
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+log = logging.getLogger(__name__)
+
+
+class CampaignError(ValueError):
+    pass
+
+
+class CaseSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    label: str = Field(min_length=1)
+    overrides: dict[str, Any] = Field(default_factory=dict)
+    paper: dict[str, float | str] = Field(default_factory=dict)
+    sweep_value: float | None = None  # the swept parameter's value, for sweep figures (e.g. cone half-angle)
+
+
+class CampaignSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = Field(min_length=1)
+    config: str
+    trials: int = Field(ge=1, le=10000)
+    first_seed: int = Field(ge=0)
+    sweep: str | None = None  # name of the swept quantity, e.g. "cone half-angle (deg)"
+    cases: list[CaseSpec] = Field(min_length=1)
+
+
+@dataclass(frozen=True)
+class Campaign:
+    spec: CampaignSpec
+    path: Path
+
+    @property
+    def config_path(self) -> Path:
+        return (self.path.parent / self.spec.config).resolve()
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise CampaignError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(f"{path}: not valid TOML: {exc}") from None
+    if set(data) != {"campaign"}:
+        raise CampaignError(f"{path}: expected exactly one [campaign] table, got {sorted(data)}")
+    try:
+        spec = CampaignSpec.model_validate(data["campaign"])
+    except ValidationError as exc:
+        lines = [f"{path}: campaign.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()]
+        raise CampaignError("\n".join(lines)) from None
+    camp = Campaign(spec, path)
+    if not camp.config_path.exists():
+        raise CampaignError(f"{path}: campaign.config: {camp.config_path} does not exist")
+    # Every case's overrides must give a valid config: fail before any trial runs, naming the case.
+    from offboard.config import ConfigError, load_offboard_config
+    from sitl.config import SitlConfigError, load_sitl_config
+
+    for i, case in enumerate(spec.cases):
+        try:
+            load_offboard_config(camp.config_path, case.overrides)
+            load_sitl_config(camp.config_path, case.overrides)
+        except (ConfigError, SitlConfigError) as exc:
+            raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): {exc}") from None
+    return camp
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    case_index: int
+    case_label: str
+    config: str
+    overrides: dict[str, Any]
+    seed: int
+    run_dir: str | None
+
+
+def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
+    """One trial in the calling process; returns its metrics as plain data (picklable for any executor)."""
+    from experiments.lockstep import LockstepTrial
+    from experiments.metrics import compute_metrics
+    from experiments.run_folder import RunFolder
+
+    run_dir = Path(spec.run_dir) if spec.run_dir else None
+    if run_dir is None:
+        raise CampaignError("a campaign trial needs a run folder (metrics come from the SITL truth log)")
+    trial = LockstepTrial(Path(spec.config), spec.seed, run_dir, overrides=spec.overrides)
+    result = trial.run()
+    metrics = compute_metrics(RunFolder.load(run_dir), trial.cfg)
+    row = {
+        "case": spec.case_label,
+        "case_index": spec.case_index,
+        "seed": spec.seed,
+        **metrics.to_dict(),
+        "sim_time_s": result.sim_time_s,
+        "wall_time_s": result.wall_time_s,
+        "real_time_factor": result.real_time_factor,
+    }
+    (run_dir / "metrics.json").write_text(json.dumps(row, indent=2, default=_plain))
+    return row
+
+
+def _plain(value: Any) -> Any:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def trial_specs(camp: Campaign, out_dir: Path, trials: int | None = None) -> list[TrialSpec]:
+    n = trials or camp.spec.trials
+    specs = []
+    for i, case in enumerate(camp.spec.cases):
+        for k in range(n):
+            seed = camp.spec.first_seed + k
+            run_dir = out_dir / "runs" / f"{i:02d}-{_slug(case.label)}" / f"seed-{seed}"
+            specs.append(TrialSpec(i, case.label, str(camp.config_path), case.overrides, seed, str(run_dir)))
+    return specs
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() else "-" for c in text.lower()).strip("-")
+
+
+# ---- executors -------------------------------------------------------------------------------------------------
+def run_local(specs: list[TrialSpec], workers: int, on_done: Callable[[dict], None]) -> list[dict]:
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    rows: list[dict] = []
+    if workers <= 1:
+        for spec in specs:
+            rows.append(run_trial_spec(spec))
+            on_done(rows[-1])
+        return rows
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(run_trial_spec, s) for s in specs]
+        for fut in as_completed(futures):
+            rows.append(fut.result())
+            on_done(rows[-1])
+    return rows
+
+
+def run_dask(specs: list[TrialSpec], scheduler: str | object, on_done: Callable[[dict], None]) -> list[dict]:
+    """`scheduler`: an address (tcp://host:8786) or a dask.distributed cluster object (LocalCluster in tests)."""
+    from distributed import Client, as_completed
+
+    client = Client(scheduler)
+    try:
+        futures = client.map(run_trial_spec, specs, pure=False)
+        rows: list[dict] = []
+        for fut in as_completed(futures):
+            rows.append(fut.result())
+            on_done(rows[-1])
+        return rows
+    finally:
+        client.close()
+
+
+class Progress:
+    """A one-line progress bar on stderr (or silent)."""
+
+    def __init__(self, total: int, enabled: bool = True) -> None:
+        self.total, self.done, self.docked = total, 0, 0
+        self.enabled = enabled and total > 0
+        self.t0 = time.monotonic()
+
+    def __call__(self, row: dict) -> None:
+        self.done += 1
+        self.docked += bool(row.get("docked"))
+        if not self.enabled:
+            return
+        width = 30
+        fill = int(width * self.done / self.total)
+        elapsed = time.monotonic() - self.t0
+        eta = elapsed / self.done * (self.total - self.done)
+        sys.stderr.write(
+            f"\r[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} trials, {self.docked} docked, "
+            f"{elapsed:5.1f} s elapsed, ~{eta:4.0f} s left"
+        )
+        if self.done == self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+# ---- outputs ---------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CaseSummary:
+    label: str
+    trials: int
+    docked: int
+    dock_time_mean_s: float
+    dock_time_max_s: float
+    peak_cone_violation_mean_deg: float
+    peak_cone_violation_max_deg: float
+    energy_mean: float
+    energy_hover_dev_mean: float
+    min_clearance_m: float
+    collisions: int
+    fallbacks: int
+    solve_iter_median_ms: float
+    paper: dict[str, Any]
+    sweep_value: float | None
+
+
+def _mean(values: Iterable[float]) -> float:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return sum(v) / len(v) if v else math.nan
+
+
+def _max(values: Iterable[float]) -> float:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return max(v) if v else math.nan
+
+
+def _min(values: Iterable[float]) -> float:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return min(v) if v else math.nan
+
+
+def summarise(camp: Campaign, rows: list[dict]) -> list[CaseSummary]:
+    out = []
+    for i, case in enumerate(camp.spec.cases):
+        rs = sorted((r for r in rows if r["case_index"] == i), key=lambda r: r["seed"])
+        docked = [r for r in rs if r["docked"]]
+        out.append(
+            CaseSummary(
+                label=case.label,
+                trials=len(rs),
+                docked=len(docked),
+                dock_time_mean_s=_mean(r["dock_time_s"] for r in docked),
+                dock_time_max_s=_max(r["dock_time_s"] for r in docked),
+                peak_cone_violation_mean_deg=_mean(r["peak_cone_violation_deg"] for r in rs),
+                peak_cone_violation_max_deg=_max(r["peak_cone_violation_deg"] for r in rs),
+                energy_mean=_mean(r["energy"] for r in docked),
+                energy_hover_dev_mean=_mean(r["energy_hover_deviation"] for r in docked),
+                min_clearance_m=_min(r["min_obstacle_distance_m"] for r in rs),
+                collisions=sum(int(r["collisions"]) for r in rs),
+                fallbacks=sum(int(r.get("fallbacks") or 0) for r in rs),
+                solve_iter_median_ms=_mean(r.get("solve_iter_median_ms") for r in rs),
+                paper=dict(case.paper),
+                sweep_value=case.sweep_value,
+            )
+        )
+    return out
+
+
+def _fmt(x: Any, nd: int = 2) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, str):
+        return x
+    if isinstance(x, float) and not math.isfinite(x):
+        return "-"
+    return f"{x:.{nd}f}"
+
+
+def markdown_table(camp: Campaign, summaries: list[CaseSummary]) -> str:
+    head = (
+        "| case | docked | dock time (s) mean / max | paper dock time (s) | peak cone viol. (deg) mean / max | "
+        "paper cone viol. (deg) | E = sum u^2 dt | paper E | E hover-dev | min obstacle distance (m) | "
+        "collisions | fallbacks | solve/iter median (ms) |"
+    )
+    lines = [head, "|" + "|".join(["---"] * 13) + "|"]
+    for s in summaries:
+        lines.append(
+            f"| {s.label} | {s.docked}/{s.trials} | {_fmt(s.dock_time_mean_s)} / {_fmt(s.dock_time_max_s)} | "
+            f"{_fmt(s.paper.get('dock_time_s'))} | {_fmt(s.peak_cone_violation_mean_deg)} / "
+            f"{_fmt(s.peak_cone_violation_max_deg)} | {_fmt(s.paper.get('peak_cone_violation_deg'))} | "
+            f"{_fmt(s.energy_mean)} | {_fmt(s.paper.get('energy'))} | {_fmt(s.energy_hover_dev_mean)} | "
+            f"{_fmt(s.min_clearance_m)} | {s.collisions} | {s.fallbacks} | {_fmt(s.solve_iter_median_ms)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(camp: Campaign, rows: list[dict], out_dir: Path, figures: bool = True) -> list[CaseSummary]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = sorted(rows, key=lambda r: (r["case_index"], r["seed"]))
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with (out_dir / "trials.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=keys)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: r.get(k) for k in keys})
+    summaries = summarise(camp, rows)
+    (out_dir / "summary.json").write_text(json.dumps([asdict(s) for s in summaries], indent=2, default=_plain))
+    (out_dir / "table.md").write_text(markdown_table(camp, summaries))
+    if figures:
+        _figures(camp, rows, summaries, out_dir)
+    return summaries
+
+
+def _figures(camp: Campaign, rows: list[dict], summaries: list[CaseSummary], out_dir: Path) -> None:
+    from experiments import figures
+    from experiments.run_folder import RunFolder
+    from offboard.config import load_offboard_config
+
+    fig_dir = out_dir / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    # One representative run per case: the first docked seed, else the first.
+    for i, case in enumerate(camp.spec.cases):
+        rs = sorted((r for r in rows if r["case_index"] == i), key=lambda r: (not r["docked"], r["seed"]))
+        if not rs:
+            continue
+        spec = trial_specs(camp, out_dir)[0]  # any spec carries the config path
+        run_dir = out_dir / "runs" / f"{i:02d}-{_slug(case.label)}" / f"seed-{rs[0]['seed']}"
+        cfg = load_offboard_config(spec.config, case.overrides)
+        figures.save_run_figures(RunFolder.load(run_dir), cfg, fig_dir, prefix=f"{i:02d}-{_slug(case.label)}")
+    if camp.spec.sweep:
+        points = [(s.sweep_value, [r["dock_time_s"] for r in rows if r["case_index"] == i and r["docked"]])
+                  for i, s in enumerate(summaries) if s.sweep_value is not None]
+        figures.save_sweep_figure(points, camp.spec.sweep, fig_dir / "sweep.png")
+
+
+def run_campaign(
+    camp: Campaign,
+    out_dir: Path,
+    workers: int | None = None,
+    scheduler: str | object | None = None,
+    trials: int | None = None,
+    progress: bool = True,
+    figures: bool = True,
+) -> tuple[list[dict], list[CaseSummary], float]:
+    specs = trial_specs(camp, out_dir, trials)
+    bar = Progress(len(specs), progress)
+    t0 = time.perf_counter()
+    if scheduler is not None:
+        rows = run_dask(specs, scheduler, bar)
+    else:
+        rows = run_local(specs, workers or os.cpu_count() or 1, bar)
+    wall = time.perf_counter() - t0
+    summaries = write_outputs(camp, rows, out_dir, figures=figures)
+    return rows, summaries, wall
