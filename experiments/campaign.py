@@ -115,14 +115,15 @@ def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
     """One trial in the calling process; returns its metrics as plain data (picklable for any executor)."""
     from experiments.lockstep import LockstepTrial
     from experiments.metrics import compute_metrics
-    from experiments.run_folder import RunFolder
+    from experiments.run_folder import load_run_folder, write_run_config
 
     run_dir = Path(spec.run_dir) if spec.run_dir else None
     if run_dir is None:
         raise CampaignError("a campaign trial needs a run folder (metrics come from the SITL truth log)")
+    write_run_config(run_dir, Path(spec.config), spec.overrides, spec.seed)
     trial = LockstepTrial(Path(spec.config), spec.seed, run_dir, overrides=spec.overrides)
     result = trial.run()
-    metrics = compute_metrics(RunFolder.load(run_dir), trial.cfg)
+    metrics = compute_metrics(load_run_folder(run_dir), trial.cfg)
     row = {
         "case": spec.case_label,
         "case_index": spec.case_index,
@@ -271,8 +272,8 @@ def summarise(camp: Campaign, rows: list[dict]) -> list[CaseSummary]:
                 energy_hover_dev_mean=_mean(r["energy_hover_deviation"] for r in docked),
                 min_clearance_m=_min(r["min_obstacle_distance_m"] for r in rs),
                 collisions=sum(int(r["collisions"]) for r in rs),
-                fallbacks=sum(int(r.get("fallbacks") or 0) for r in rs),
-                solve_iter_median_ms=_mean(r.get("solve_iter_median_ms") for r in rs),
+                fallbacks=sum(int(r.get("planner_fallbacks") or 0) for r in rs),
+                solve_iter_median_ms=_mean(r.get("planner_solve_ms_median") for r in rs),
                 paper=dict(case.paper),
                 sweep_value=case.sweep_value,
             )
@@ -329,24 +330,25 @@ def write_outputs(camp: Campaign, rows: list[dict], out_dir: Path, figures: bool
 
 def _figures(camp: Campaign, rows: list[dict], summaries: list[CaseSummary], out_dir: Path) -> None:
     from experiments import figures
-    from experiments.run_folder import RunFolder
+    from experiments.run_folder import load_run_folder
     from offboard.config import load_offboard_config
 
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(exist_ok=True)
-    # One representative run per case: the first docked seed, else the first.
+    # One representative run per case (the first docked seed, else the first): Fig. 3 panels and 3D trajectory.
     for i, case in enumerate(camp.spec.cases):
         rs = sorted((r for r in rows if r["case_index"] == i), key=lambda r: (not r["docked"], r["seed"]))
         if not rs:
             continue
-        spec = trial_specs(camp, out_dir)[0]  # any spec carries the config path
         run_dir = out_dir / "runs" / f"{i:02d}-{_slug(case.label)}" / f"seed-{rs[0]['seed']}"
-        cfg = load_offboard_config(spec.config, case.overrides)
-        figures.save_run_figures(RunFolder.load(run_dir), cfg, fig_dir, prefix=f"{i:02d}-{_slug(case.label)}")
+        cfg = load_offboard_config(camp.config_path, case.overrides)
+        figures.draw_run_figures(load_run_folder(run_dir), cfg, fig_dir / f"{i:02d}-{_slug(case.label)}")
     if camp.spec.sweep:
         points = [(s.sweep_value, [r["dock_time_s"] for r in rows if r["case_index"] == i and r["docked"]])
                   for i, s in enumerate(summaries) if s.sweep_value is not None]
-        figures.save_sweep_figure(points, camp.spec.sweep, fig_dir / "sweep.png")
+        paper = [(s.sweep_value, float(s.paper["dock_time_s"])) for s in summaries
+                 if s.sweep_value is not None and isinstance(s.paper.get("dock_time_s"), (int, float))]
+        figures.save_png(figures.cone_sweep(points, paper), fig_dir / "cone_sweep.png")
 
 
 def run_campaign(
