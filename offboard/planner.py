@@ -59,11 +59,14 @@ class Planner:
         self.axis = self.scp.axis
         self.cone_rad = math.radians(cfg.docking.cone_half_angle_deg)
         self._cone_latched = False
+        self._decay = np.exp(-self.dt * np.arange(self.N + 1) / cfg.planner.approach_time_constant)
         # lateral distance at which the two hulls cannot touch, plus the activation margin of the distance rows
         self._clear_radius = (max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_c)
                               + max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_t)
                               + cfg.planner.collision_activation_margin)
         self._last_good: Plan | None = None
+        self._hover = np.tile(self.scp.u_hover, (self.N, 1))
+        self._hover.setflags(write=False)
         self.last_result: ScpResult | None = None
 
     # ------------------------------------------------------------------ inputs
@@ -109,10 +112,28 @@ class Planner:
         cone = self._cone_switch(x0, pos, phase)
         h = self.cfg.planner.standoff_height
         if cone:
-            target_ref = dock
+            target_ref, vel_ref = self._glide(x0, pos, vel)
         else:
-            target_ref = dock - h * self.axis + self._detour(x0, pos)
-        return ScpReference(position=target_ref, velocity=vel, target=pos, cone_apex=dock, cone_active=cone)
+            target_ref, vel_ref = dock - h * self.axis + self._detour(x0, pos), vel
+        return ScpReference(position=target_ref, velocity=vel_ref, target=pos, cone_apex=dock, cone_active=cone)
+
+    def _glide(self, x0: np.ndarray, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Final-approach reference: on the docking axis, the height above the docking point decaying as
+        exp(-t / approach_time_constant) from the chaser's current height, with the matching velocity.
+
+        Aiming straight at the docking point (terminal cost only) arrives at capture range still descending at
+        about the capture speed limit, so any tracking error of the real vehicle turns into contact before
+        capture. The exponential glide arrives with a speed proportional to the remaining height instead
+        (0.15 m/s at 0.15 m for 1 s): the capture condition is met with margin, and the reference never goes
+        below the docking point. Because the law is time-invariant, replanning from the new height continues it.
+        """
+        T = self.cfg.planner.approach_time_constant
+        _, along = self.geometry(x0[PS], pos[0])
+        height = max(along, 0.0) * self._decay  # (N+1,)
+        dock = pos + self.offset
+        ref = dock - height[:, None] * self.axis
+        vel_ref = vel + (height / T)[:, None] * self.axis  # descending towards the target along +axis
+        return ref, vel_ref
 
     def _detour(self, x0: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """Offset of the standoff reference that makes a chaser below the docking height go around the target.
@@ -152,6 +173,22 @@ class Planner:
         tail = last.inputs[k:]
         return np.concatenate([tail, np.repeat(tail[-1:], k, axis=0)]) if k else tail.copy()
 
+    def _initial_guess(self, x0: np.ndarray, t0: float, ref: ScpReference) -> np.ndarray:
+        """The shifted last plan or a constant hover command, whichever rolls out to the lower merit.
+
+        The shifted plan is the receding-horizon warm start, but rolled out from a state that differs from its
+        prediction (estimation noise, disturbances, a reference that just switched) it can be far worse than
+        doing nothing, e.g. dive through the docking point; the SCP, which moves a trust-region step per
+        iteration with 4 iterations per replan, then stays in that basin for many replans.
+        """
+        hover = self._hover
+        shifted = self._shifted_last(t0)
+        if shifted is None:
+            return hover
+        if self.scp.initial_guess_merit(x0, hover, ref) < self.scp.initial_guess_merit(x0, shifted, ref):
+            return hover
+        return shifted
+
     def brake_command(self, x: np.ndarray) -> np.ndarray:
         """Roll/pitch/thrust that null the velocity against the estimated disturbance, within the limits."""
         pc = self.cfg.planner
@@ -177,9 +214,7 @@ class Planner:
     def plan(self, chaser: ChaserEstimate, target: TargetPrediction, phase: Phase) -> Plan:
         x0, pos, vel = self._validate(chaser, target, phase)
         ref = self.reference(x0, pos, vel, phase)
-        u_init = self._shifted_last(target.t0)
-        if u_init is None:
-            u_init = np.tile(self.scp.u_hover, (self.N, 1))
+        u_init = self._initial_guess(x0, target.t0, ref)
         res = self.scp.solve(x0, u_init, ref, self.yaw)
         self.last_result = res
         times = tuple(t.total_s for t in res.timings)

@@ -262,6 +262,7 @@ class ScpProblem:
         self._b[self.r_speed[:, 0]] = pc.max_speed
         self.alpha_min = pc.alpha_min
         self.last_subproblem: Subproblem | None = None
+        self._no_col = CollisionLinearisation(np.zeros(N, bool), np.full(N, np.inf), np.zeros((N, 3)))
         # Benchmarks set a list here to receive (subproblem, optimal cost, status) of every iteration.
         self.record: list[tuple[Subproblem, float, str]] | None = None
         self._col_p = np.zeros((N, 3))
@@ -307,14 +308,35 @@ class ScpProblem:
     def merit(self, X: np.ndarray, U: np.ndarray, ref: ScpReference, col: CollisionLinearisation) -> float:
         return self.trajectory_cost(X, U, ref) + self.constraint_penalty(X, ref, col)
 
+    def initial_guess_merit(self, x0: np.ndarray, U: np.ndarray, ref: ScpReference) -> float:
+        """Merit of an input sequence rolled out from x0, without the distance rows (they are linearised about
+        whichever guess wins, so they cannot judge between guesses)."""
+        U = np.clip(U, self.u_min, self.u_max)
+        return self.merit(self.model.rollout(x0, U), U, ref, self._no_col)
+
     # ------------------------------------------------------------------ one subproblem
     def linearise_collision(self, X: np.ndarray, ref: ScpReference, yaw: float) -> CollisionLinearisation:
-        rel = X[1:, PS] - ref.target[1:]
+        """Distance rows for knots 1..N about the nominal ``X``, keeping the side the chaser is on.
+
+        The hulls are thin (a few cm) next to the distance covered in one knot, so a nominal may pass through
+        the target between two knots, or the target may rise through a hovering nominal. Linearised where the
+        nominal is already on the far side, the row would push the chaser further through. So the
+        linearisation is chained from the current relative position (knot 0): where the gradient turns by more
+        than 90 degrees from the previous knot's, the previous knot's plane is kept (evaluated at this knot, it
+        moves with the target), which holds the chaser on the side it is on.
+        """
+        rel = X[:, PS] - ref.target  # knots 0..N
         c, s = math.cos(yaw), math.sin(yaw)
         rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> common yaw frame
         lin = self.distance.linearise(rel @ rot.T)
+        active, dist = lin.active.copy(), lin.distance.copy()
         grad = lin.gradient @ rot  # back to world
-        return CollisionLinearisation(lin.active, lin.distance, grad)
+        if active.any():
+            for k in range(1, rel.shape[0]):  # fallback-free scalar chain over at most N knots
+                if active[k] and active[k - 1] and float(grad[k] @ grad[k - 1]) < 0.0:
+                    grad[k] = grad[k - 1]
+                    dist[k] = dist[k - 1] + float(grad[k - 1] @ (rel[k] - rel[k - 1]))
+        return CollisionLinearisation(active[1:], dist[1:], grad[1:])
 
     def assemble(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, ref: ScpReference, radius: float,
                  col: CollisionLinearisation) -> Subproblem:
