@@ -1,9 +1,9 @@
 """Receding-horizon closed loop of the planner on the nonlinear reduced model (no SITL).
 
 The truth is the continuous-time reduced model (``ReducedModel.f``) integrated with RK4 at ``substep`` under the
-planner's zero-order-hold commands; the planner is called every ``planner.dt`` with the true state (perfect
-estimation) and the exact prediction of a kinematic target. Capture is checked at every substep on the docking
-interfaces, like the SITL's truth check.
+planner's zero-order-hold commands; the planner is called every ``planner.dt`` with the true state (plus optional
+white estimate noise on position and velocity) and the exact prediction of a kinematic target. Capture is checked
+at every substep on the docking interfaces, like the SITL's truth check (and, stricter, only from above).
 """
 
 from __future__ import annotations
@@ -42,9 +42,12 @@ def rk4(model: ReducedModel, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarr
 
 def run_reduced_loop(cfg: OffboardConfig, target_velocity: np.ndarray | None = None, duration_s: float = 12.0,
                      substep: float = 0.01, disturbance: np.ndarray | None = None,
-                     phase: Phase = Phase.APPROACH) -> LoopResult:
+                     phase: Phase = Phase.APPROACH, estimate_noise: tuple[float, float] = (0.0, 0.0),
+                     seed: int = 0) -> LoopResult:
     pc = cfg.planner
     planner = Planner(cfg)
+    rng = np.random.default_rng(seed)
+    pos_std, vel_std = estimate_noise
     truth = ReducedModel(cfg.world.gravity, pc.tau_rp, pc.tau_t, pc.dt)
     N = pc.horizon
     x = np.zeros(12)
@@ -79,7 +82,8 @@ def run_reduced_loop(cfg: OffboardConfig, target_velocity: np.ndarray | None = N
         t = step * pc.dt
         knots = t + pc.dt * np.arange(N + 1)
         pred = TargetPrediction(t0=t, dt=pc.dt, positions=pt0 + knots[:, None] * vt, velocities=np.tile(vt, (N + 1, 1)))
-        est = ChaserEstimate(p=x[0:3].copy(), v=x[3:6].copy(), roll=x[6], pitch=x[7], a_T=x[8], w=x[9:12].copy())
+        est = ChaserEstimate(p=x[0:3] + rng.normal(0.0, pos_std, 3), v=x[3:6] + rng.normal(0.0, vel_std, 3),
+                             roll=x[6], pitch=x[7], a_T=x[8], w=x[9:12].copy())
         plan = planner.plan(est, pred, phase)
         plans += 1
         max_solve = max(max_solve, sum(plan.solve_times_s))

@@ -63,3 +63,13 @@ def test_approach_from_any_side_goes_around_the_target_and_docks_from_above(star
     res = run_reduced_loop(cfg, duration_s=12.0)
     assert res.docked and res.max_cone_violation_deg <= 0.5, res
     assert res.min_chaser_target_distance >= cfg.planner.alpha_min, res  # the hulls never touch
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("target_velocity", [[0.0, 0.0, 0.0], [-0.1, -0.07, 0.15]])
+def test_noisy_estimates_and_a_climbing_target_still_dock_without_contact(seed, target_velocity):
+    # position/velocity noise of the SITL's sensors; the climbing target rises through a hovering nominal
+    cfg = load_offboard_config(CONFIG)
+    res = run_reduced_loop(cfg, target_velocity=np.array(target_velocity), duration_s=8.0,
+                           estimate_noise=(0.02, 0.05), seed=seed)
+    check_docking(res, 8.0, cfg)

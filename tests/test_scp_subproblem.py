@@ -132,3 +132,20 @@ def test_chaser_target_rows_push_the_chaser_out_of_the_target(scp, cfg):
     assert res.ok
     d = [scp.distance.distance(p - tgt) for p in res.states[1:, 0:3]]
     assert min(d) >= cfg.planner.alpha_min - 0.02  # linearised once per replan: small overshoot allowed
+
+
+def test_distance_rows_keep_the_side_of_a_nominal_that_tunnels_through_the_target(scp, cfg):
+    N = scp.N
+    tgt = np.array(cfg.scenario.target_start, float)
+    X = np.zeros((N + 1, 12))
+    X[:, 0:3] = tgt + np.column_stack([np.zeros(N + 1), np.zeros(N + 1), np.linspace(0.3, -0.3, N + 1)])
+    ref = ScpReference(np.tile(tgt, (N + 1, 1)), np.zeros((N + 1, 3)), np.tile(tgt, (N + 1, 1)),
+                       np.tile(tgt + [0, 0, 0.12], (N + 1, 1)), False)
+    col = scp.linearise_collision(X, ref, 0.0)
+    below = X[1:, 2] < tgt[2]
+    assert col.active[below].all()
+    assert np.all(col.gradient[col.active][:, 2] > 0.99)  # every row pushes up, towards the side it came from
+    # the kept plane moves with the chaser's nominal: rows below the target demand more than the distance
+    assert np.all(col.distance[below] < 0)
+    raw = scp.distance.linearise((X[1:, 0:3] - tgt)[below])
+    assert np.any(raw.gradient[:, 2] < -0.99)  # without chaining these rows would push down, through it
