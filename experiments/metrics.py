@@ -73,6 +73,7 @@ class TrialMetrics:
     min_obstacle_clearance_m: float | None   # ... minus the obstacle radius
     collisions: int
     peak_speed_mps: float
+    nonfinite_samples: int           # truth samples left out because they held NaN/inf
     terminal_dp_m: float | None
     terminal_dv_mps: float | None
     planner: PlannerMetrics | None
@@ -217,9 +218,13 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
     capture = truth.capture_time_s
     end = capture if capture is not None else float(t[-1])
     start = offboard_start if offboard_start is not None else float(t[0])
-    window = (t >= start) & (t <= end)
+    # A sample with NaN/inf (e.g. around a physics reset) is left out and counted, never propagated.
+    finite = np.isfinite(t) & np.all(np.isfinite(np.hstack([truth.chaser.pos, truth.chaser.vel, truth.dock_dp, truth.dock_dv])), axis=1)
+    window = (t >= start) & (t <= end) & finite
     if not window.any():
-        window = t <= end
+        window = (t <= end) & finite
+    if not window.any():
+        raise ValueError(f"{run.path}: the truth log has no finite samples up to t = {end:.3f} s")
 
     angle, lateral = approach_geometry(truth.dock_dp, cfg.docking.axis)
     candidates = np.flatnonzero(window & (lateral < cfg.planner.cone_lateral_threshold))
@@ -248,8 +253,8 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
 
     terminal_dp = terminal_dv = None
     if capture is not None:
-        terminal_dp = float(np.linalg.norm(_at_capture(t, truth.dock_dp, capture)))
-        terminal_dv = float(np.linalg.norm(_at_capture(t, truth.dock_dv, capture)))
+        terminal_dp = float(np.linalg.norm(_at_capture(t[finite], truth.dock_dp[finite], capture)))
+        terminal_dv = float(np.linalg.norm(_at_capture(t[finite], truth.dock_dv[finite], capture)))
 
     return TrialMetrics(
         docked=capture is not None,
@@ -265,6 +270,7 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
         min_obstacle_clearance_m=min_clear,
         collisions=len(truth.collisions),
         peak_speed_mps=float(np.linalg.norm(truth.chaser.vel[window], axis=1).max()),
+        nonfinite_samples=int(np.count_nonzero(~finite)),
         terminal_dp_m=terminal_dp,
         terminal_dv_mps=terminal_dv,
         planner=planner_metrics(run.offboard.plans) if run.offboard is not None else None,

@@ -245,3 +245,16 @@ def test_the_run_config_file_names_the_config_and_seed(tmp_path):
     assert run.config_path == CONFIG.resolve() and run.seed == 7
     assert run.load_sitl_config().docking.cone_half_angle_deg == CFG.docking.cone_half_angle_deg
     assert math.isclose(run.load_offboard_config().planner.cone_lateral_threshold, CFG.planner.cone_lateral_threshold)
+
+
+def test_non_finite_truth_samples_are_left_out_and_counted(tmp_path):
+    run = straight_descent()
+    run.modes = [(0.5, "chaser", "OFFBOARD")]
+    run.capture_time_s = 2.655
+    clean = compute_metrics(load_run_folder(run.write(tmp_path / "clean")), CFG)
+    run.chaser_pos[[100, 101, 200]] = np.nan
+    m = compute_metrics(load_run_folder(run.write(tmp_path / "nan")), CFG)
+    assert m.nonfinite_samples >= 3 and clean.nonfinite_samples == 0
+    assert math.isfinite(m.peak_speed_mps) and math.isfinite(m.min_obstacle_distance_m)
+    assert m.terminal_dp_m == pytest.approx(clean.terminal_dp_m, abs=1e-9)
+    json.dumps(m.to_dict(), allow_nan=False)
