@@ -6,9 +6,15 @@ Phases and the cone switch (the paper's standoff -> approach structure):
   * APPROACH starts with the same standoff logic and switches the cone on by itself (the paper's "activated when
     the relative lateral distance falls below a threshold") once the chaser is laterally within
     ``cone_lateral_threshold`` of the docking axis, above the target, and ``cone_activation_margin_deg`` inside
-    the cone. Then it tracks the docking point with the cone SOC on the last ``cone_knots`` knots. The switch
-    latches (hysteresis) until the lateral distance exceeds twice the threshold or the chaser drops below the
-    docking point; ``Plan.cone_active`` reports it.
+    the cone. Then it follows an exponential glide down the docking axis to the docking point (time constant
+    ``approach_time_constant``) with the cone SOC on the last ``cone_knots`` knots. The switch latches
+    (hysteresis) until the lateral distance exceeds twice the threshold or the chaser drops below the docking
+    point; ``Plan.cone_active`` reports it.
+  * A chaser below half the standoff height is first sent around the target (``_detour``): out to a radius where
+    the hulls cannot touch, then up beside it.
+
+Warm start: the last good plan shifted to the current time, or a constant hover command if that rolls out to a
+lower merit from the current state (see ``_initial_guess``).
 
 Failure handling: a subproblem that is not Solved/AlmostSolved never becomes a command. If no subproblem of a
 replan solved, the last good plan shifted to the current time replaces it (while at least half of it remains),
