@@ -13,7 +13,6 @@ import logging
 import os
 import string
 import sys
-import time
 from pathlib import Path
 from typing import Sequence
 
@@ -71,26 +70,9 @@ def _viewer(cfg, poses) -> int:
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         print("dock-render: --viewer needs a display (DISPLAY is not set); render offscreen without it", file=sys.stderr)
         return 2
-    import mujoco
-    import mujoco.viewer
+    from sitl.render import replay_in_viewer
 
-    from sitl.render import scenery_model
-
-    model = scenery_model(cfg)
-    data = mujoco.MjData(model)
-    adr = int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "chaser_root")])
-    mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "target")])
-    with mujoco.viewer.launch_passive(model, data) as v:
-        while v.is_running():
-            start = time.monotonic()
-            for k, t in enumerate(poses.t):
-                if not v.is_running():
-                    break
-                data.qpos[adr:adr + 3], data.qpos[adr + 3:adr + 7] = poses.chaser_pos[k], poses.chaser_quat[k]
-                data.mocap_pos[mocap], data.mocap_quat[mocap] = poses.target_pos[k], poses.target_quat[k]
-                mujoco.mj_kinematics(model, data)
-                v.sync()
-                time.sleep(max(0.0, (t - poses.t[0]) - (time.monotonic() - start)))
+    replay_in_viewer(cfg, poses)
     return 0
 
 

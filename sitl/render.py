@@ -190,3 +190,26 @@ def render_snapshots(cfg: SitlConfig, poses: TruthPoses, times, width: int = 800
             trail = poses.chaser_pos[poses.t <= t][::2]
             frames.append(r.render(chaser, target, trail))
     return frames
+
+
+def replay_in_viewer(cfg: SitlConfig, poses: TruthPoses) -> None:
+    """Replay the truth log in MuJoCo's passive viewer at real time, looping until the window is closed."""
+    import time
+
+    import mujoco.viewer
+
+    model = scenery_model(cfg)
+    data = mujoco.MjData(model)
+    adr = int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "chaser_root")])
+    mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "target")])
+    with mujoco.viewer.launch_passive(model, data) as v:
+        while v.is_running():
+            start = time.monotonic()
+            for k, t in enumerate(poses.t):
+                if not v.is_running():
+                    break
+                data.qpos[adr:adr + 3], data.qpos[adr + 3:adr + 7] = poses.chaser_pos[k], poses.chaser_quat[k]
+                data.mocap_pos[mocap], data.mocap_quat[mocap] = poses.target_pos[k], poses.target_quat[k]
+                mujoco.mj_kinematics(model, data)
+                v.sync()
+                time.sleep(max(0.0, (t - poses.t[0]) - (time.monotonic() - start)))

@@ -59,3 +59,11 @@ def test_dock_render_draws_the_chaser_where_the_truth_log_puts_it(tmp_path):
 def test_dock_render_refuses_a_folder_without_truth(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sitl.cli_render", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "no truth log" in proc.stderr
+
+
+def test_dock_render_viewer_refuses_without_a_display(tmp_path):
+    straight_descent().write(tmp_path)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-m", "sitl.cli_render", str(tmp_path), "--viewer"], capture_output=True,
+                          text=True, timeout=60, env=env)
+    assert proc.returncode == 2 and "needs a display" in proc.stderr
