@@ -19,13 +19,15 @@ end of the truth log when it never docked):
   planner keeps this >= planner.clearance = R_o + r_safe, the paper's 0.5 m line), and the same minus the
   obstacle radius (distance from the chaser's centre to the sphere's surface).
 - peak speed: max |v_chaser| over the manoeuvre. Terminal errors: |dock_dp|, |dock_dv| interpolated to the
-  capture time from the samples before it (what the SITL's capture check compared with eps_p, eps_v).
+  capture: the values the SITL's capture check measured at the latching physics step (its capture event), else
+  extrapolated to the capture time from the truth samples before it.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+import re
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -198,6 +200,19 @@ def planner_metrics(plans: tuple[PlanRecord, ...]) -> PlannerMetrics:
     )
 
 
+_CAPTURE_TEXT = re.compile(r"dp=(\d+(?:\.\d+)?)\s+dv=(\d+(?:\.\d+)?)")
+
+
+def _capture_check_values(truth: Truth) -> tuple[float, float] | None:
+    """(|dp|, |dv|) the SITL's capture check itself measured at the physics step it latched (its capture event,
+    to the millimetre): exact where the 100 Hz samples straddle the latch."""
+    for e in truth.events_of("capture"):
+        m = _CAPTURE_TEXT.search(e.text)
+        if m:
+            return float(m.group(1)), float(m.group(2))
+    return None
+
+
 def _at_capture(t: np.ndarray, values: np.ndarray, capture: float) -> np.ndarray:
     """``values`` at the capture time from samples taken before it only: the weld acts at once, so samples after
     capture describe the latched pair, not the approach (linear extrapolation from the last two samples)."""
@@ -253,8 +268,12 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
 
     terminal_dp = terminal_dv = None
     if capture is not None:
-        terminal_dp = float(np.linalg.norm(_at_capture(t[finite], truth.dock_dp[finite], capture)))
-        terminal_dv = float(np.linalg.norm(_at_capture(t[finite], truth.dock_dv[finite], capture)))
+        checked = _capture_check_values(truth)
+        if checked is not None:
+            terminal_dp, terminal_dv = checked
+        else:
+            terminal_dp = float(np.linalg.norm(_at_capture(t[finite], truth.dock_dp[finite], capture)))
+            terminal_dv = float(np.linalg.norm(_at_capture(t[finite], truth.dock_dv[finite], capture)))
 
     return TrialMetrics(
         docked=capture is not None,

@@ -258,3 +258,12 @@ def test_non_finite_truth_samples_are_left_out_and_counted(tmp_path):
     assert math.isfinite(m.peak_speed_mps) and math.isfinite(m.min_obstacle_distance_m)
     assert m.terminal_dp_m == pytest.approx(clean.terminal_dp_m, abs=1e-9)
     json.dumps(m.to_dict(), allow_nan=False)
+
+
+def test_terminal_errors_are_the_capture_checks_own_numbers_when_the_sitl_reported_them(tmp_path):
+    run = straight_descent()
+    run.modes = [(0.5, "chaser", "OFFBOARD")]
+    run.capture_time_s = 2.655
+    run.events = [(2.655, "capture", "Docking captured t=2.655 dp=0.123 dv=0.045")]
+    m = compute_metrics(load_run_folder(run.write(tmp_path)), CFG)
+    assert (m.terminal_dp_m, m.terminal_dv_mps) == (0.123, 0.045)
