@@ -44,7 +44,7 @@ import scipy.sparse as sp
 
 from offboard.collision import ChaserTargetDistance, CollisionLinearisation
 from offboard.config import OffboardConfig
-from offboard.model import NU, P as PS, S as SS, V as VS, W as WS, ReducedModel
+from offboard.model import P as PS, S as SS, V as VS, W as WS, ReducedModel
 from offboard.socp_solver import ConeSpec, SocpSolver
 
 
@@ -166,7 +166,6 @@ class ScpProblem:
         # ------------------------------------------------------------ rows and entries
         pat = _Pattern()
         const_vals: list[tuple[slice, np.ndarray]] = []
-        ks = np.arange(N)
         r = 0
         # p rows: p_{k+1} - p_k - dt/2 (v_k + v_{k+1}) = 0
         rp = r + np.arange(3 * N).reshape(N, 3)

@@ -1,6 +1,5 @@
 """The SCP subproblem: a lean fixed pattern whose solutions satisfy the constraints they encode."""
 
-import math
 from pathlib import Path
 
 import numpy as np
