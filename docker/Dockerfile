@@ -11,6 +11,9 @@ RUN python -m venv /opt/dronedock \
 
 FROM python:3.11-slim
 # Runtime only: the venv with wheels, the configs, a non-root user; no compilers or pip caches.
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends libegl1 libopengl0 libgl1-mesa-dri \
+ && rm -rf /var/lib/apt/lists/*
 COPY --from=build /opt/dronedock /opt/dronedock
 COPY configs /app/configs
 RUN useradd --create-home --uid 1000 dock && mkdir -p /runs && chown dock:dock /runs

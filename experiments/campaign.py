@@ -344,7 +344,8 @@ def _figures(camp: Campaign, rows: list[dict], summaries: list[CaseSummary], out
         cfg = load_offboard_config(camp.config_path, case.overrides)
         figures.draw_run_figures(load_run_folder(run_dir), cfg, fig_dir / f"{i:02d}-{_slug(case.label)}")
     if camp.spec.sweep:
-        points = [(s.sweep_value, [r["dock_time_s"] for r in rows if r["case_index"] == i and r["docked"]])
+        # None marks a trial that did not dock, so the figure can say docked/trials.
+        points = [(s.sweep_value, [r["dock_time_s"] if r["docked"] else None for r in rows if r["case_index"] == i])
                   for i, s in enumerate(summaries) if s.sweep_value is not None]
         paper = [(s.sweep_value, float(s.paper["dock_time_s"])) for s in summaries
                  if s.sweep_value is not None and isinstance(s.paper.get("dock_time_s"), (int, float))]

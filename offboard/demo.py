@@ -151,12 +151,19 @@ def _format_progress(p: dict) -> str:
     return f"t={num('t', '6.2f')} s  phase={p.get('phase', '-'):<11} distance={num('distance', '5.2f')} m  speed={num('speed', '4.2f')} m/s  mode={p.get('mode') or '-'}"
 
 
+def _write_run_config(opts: DemoOptions) -> None:
+    """Which config and seed the run used, for dock-plot / dock-render (experiments.run_folder reads it)."""
+    meta = {"config": str(Path(opts.config).resolve()), "overrides": {}, "seed": opts.seed}
+    (opts.run_dir / "run_config.json").write_text(json.dumps(meta, indent=2))
+
+
 def run_demo(opts: DemoOptions, stop_flag=None) -> DemoResult:
     from offboard.config import load_offboard_config
 
     cfg = load_offboard_config(opts.config)
     limit_sim = opts.timeout_sim_s or cfg.scenario.duration_s
     opts.run_dir.mkdir(parents=True, exist_ok=True)
+    _write_run_config(opts)
     ports = pick_ports()
     (opts.run_dir / "ports.json").write_text(json.dumps(ports.__dict__))
     capture: Line | None = None
