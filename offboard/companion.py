@@ -163,6 +163,9 @@ class ChaserCompanion:
         if phase is MissionPhase.CAPTURED:
             self._on_captured()
             return
+        if phase is MissionPhase.HANDOVER:
+            self._hand_over()
+            return
         if not phase.flying_plan:
             return
         self._ensure_offboard(t)
@@ -207,7 +210,15 @@ class ChaserCompanion:
             estimator_healthy=not self.chaser_filter.diverging and not self.target_filter.diverging,
             standoff_reached=standoff,
             captured=self._captured,
+            inside_geofence=self._inside_geofence(),
         )
+
+    def _inside_geofence(self) -> bool:
+        if not self.chaser_filter.initialised:
+            return True  # nothing known yet; taking over also needs a ready estimate
+        p = self.chaser_filter.position
+        m = self.cfg.mission
+        return bool(np.all(p >= np.asarray(m.geofence_min)) and np.all(p <= np.asarray(m.geofence_max)))
 
     # ---- planning and commanding ---------------------------------------------------------------------------
     def _target_prediction(self, t: float, phase: MissionPhase) -> TargetPrediction:
@@ -296,6 +307,13 @@ class ChaserCompanion:
             self.link.set_offboard()
             self._last_offboard_request_t = t
             log.info("requesting OFFBOARD (vehicle in %s)", status.mode_name)
+
+    def _hand_over(self) -> None:
+        if not self._hold_requested:
+            log.error("chaser left the geofence at %s: handing over to the autopilot (Hold)", self.chaser_filter.position)
+            self.link.set_hold()
+            self._hold_requested = True
+            self.run_log.write("event", t=self.vehicle_time_s, text="handover: outside the geofence")
 
     def _on_captured(self) -> None:
         if not self._hold_requested:

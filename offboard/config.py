@@ -169,6 +169,8 @@ class MissionConfig(_Strict):
     replan_period_s: float = Field(gt=0)
     offboard_request_period_s: float = Field(gt=0)
     capture_text: str = Field(min_length=1)  # STATUSTEXT fragment the vehicle sends when the latch closes
+    geofence_min: Vec3 = Field(default_factory=lambda: [-50.0, -50.0, 0.2])  # ENU box the chaser may fly in, m
+    geofence_max: Vec3 = Field(default_factory=lambda: [50.0, 50.0, 30.0])
 
 
 class OffboardConfig(_Strict):

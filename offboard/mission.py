@@ -21,6 +21,7 @@ class MissionPhase(enum.Enum):
     APPROACH = "approach"
     CAPTURED = "captured"
     ABORT = "abort"  # retreat to / keep the standoff hold until the target is back
+    HANDOVER = "handover"  # left the geofence: control handed back to the autopilot's Hold; final
 
     @property
     def flying_plan(self) -> bool:
@@ -36,6 +37,7 @@ class MissionInputs:
     estimator_healthy: bool  # chaser/target filters' innovation gates are not tripping
     standoff_reached: bool  # close to the standoff point and slow (from the estimate)
     captured: bool  # the vehicle reported capture (latch)
+    inside_geofence: bool = True  # the chaser estimate is inside the configured box
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,7 @@ class Mission:
             self._enter(MissionPhase.CAPTURED, now, "capture latched")
             return self.phase
         p = self.phase
-        if p is MissionPhase.CAPTURED:
+        if p in (MissionPhase.CAPTURED, MissionPhase.HANDOVER):
             return p
         if p is MissionPhase.CONNECT:
             if m.link_connected and m.chaser_estimate_ready:
@@ -90,8 +92,12 @@ class Mission:
         if not m.link_connected:
             self._enter(MissionPhase.CONNECT, now, "vehicle link lost")
             return self.phase
+        if p.flying_plan and not m.inside_geofence:
+            self._enter(MissionPhase.HANDOVER, now, "outside the geofence: handing over to the autopilot")
+            return self.phase
         if p is MissionPhase.WAIT_TARGET:
-            if m.target_fresh and m.estimator_healthy:
+            # Taking over is refused unless the estimate is healthy, the target fresh and we are inside the fence.
+            if m.target_fresh and m.estimator_healthy and m.inside_geofence:
                 self._enter(MissionPhase.STANDOFF, now, "target state fresh")
             return self.phase
         if p in (MissionPhase.STANDOFF, MissionPhase.APPROACH):

@@ -65,3 +65,19 @@ def test_link_loss_returns_to_connect():
     m.update(inputs(0.1))
     assert m.update(inputs(0.2, link_connected=False)) is MissionPhase.CONNECT
     assert m.history[-1][2] == "vehicle link lost"
+
+
+def test_leaving_the_geofence_hands_over_for_good():
+    m = Mission()
+    m.update(inputs(0.0))
+    m.update(inputs(0.1))
+    assert m.phase is MissionPhase.STANDOFF
+    assert m.update(inputs(0.2, inside_geofence=False)) is MissionPhase.HANDOVER
+    assert m.update(inputs(0.3)) is MissionPhase.HANDOVER
+
+
+def test_takeover_is_refused_outside_the_geofence():
+    m = Mission()
+    m.update(inputs(0.0))
+    assert m.update(inputs(0.1, inside_geofence=False)) is MissionPhase.WAIT_TARGET
+    assert m.update(inputs(0.2)) is MissionPhase.STANDOFF
