@@ -25,7 +25,7 @@ from offboard.planner import ChaserEstimate, Phase, Plan, Planner, PlannerInputE
 from offboard.run_log import RunLog
 from offboard.sim_time_logging import VehicleClock
 from offboard.target_feed import TargetFeed
-from offboard.vehicle_link import Attitude, LocalPosition, StatusText, VehicleLink
+from offboard.vehicle_link import Attitude, LinkEvent, LocalPosition, StatusText, VehicleLink
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +109,7 @@ class ChaserCompanion:
         self._hold_requested = False
         self._interface_offset = np.asarray(cfg.docking.target_interface) - np.asarray(cfg.docking.chaser_interface)
         self.vehicle_time_s: float | None = None
+        self.restarts_seen = 0  # vehicle clock resets (reboots) noticed
 
     # ---- one cycle -------------------------------------------------------------------------------------------
     def step(self) -> None:
@@ -130,10 +131,39 @@ class ChaserCompanion:
                 if self.cfg.mission.capture_text.lower() in item.text.lower():
                     log.info("vehicle reports capture: %s", item.text)
                     self._captured = True
+            elif isinstance(item, LinkEvent) and not item.connected:
+                self._on_link_lost()
         if self.link.connected and not self._rates_requested:
             self._request_rates()
         if newest_rx is not None and self.vehicle_time_s is not None:
             self._act(self.vehicle_time_s, newest_rx)
+
+    def _on_link_lost(self) -> None:
+        """No heartbeat for the link timeout: nothing more is commanded (the vehicle's own failsafe holds it);
+        the mission drops back to CONNECT, so it re-enters through WAIT_TARGET and STANDOFF when the link is back."""
+        if self.vehicle_time_s is not None:
+            self.mission.update(self._mission_inputs(self.vehicle_time_s))
+        log.warning("vehicle link lost: no setpoints until it is back (mission %s)", self.mission.phase.value)
+        self.plan = None
+        self._rates_requested = False  # a restarted autopilot starts with its default stream rates
+
+    def _on_vehicle_restart(self, t: float) -> None:
+        """The vehicle clock restarted (SITL or autopilot reboot): every time-stamped belief is void."""
+        self.chaser_filter.reset()
+        self.target_filter.reset()
+        # The target's samples restart on the new clock too (same publisher epoch, earlier times).
+        self.target_feed.validator.reset()
+        self.target_feed.latest = None
+        self.plan = None
+        self._last_plan_t = -math.inf
+        self._last_offboard_request_t = -math.inf
+        self._captured = False
+        self._hold_requested = False
+        self._a_T = self.cfg.world.gravity
+        self._last_cmd = (0.0, 0.0, self.cfg.world.gravity)
+        if self.mission.phase is not MissionPhase.CONNECT:
+            self.mission.restart(t, "vehicle clock reset")
+        self.restarts_seen += 1
 
     def _request_rates(self) -> None:
         self.link.request_rates({32: 50.0, 31: 50.0, 30: 50.0, 245: 5.0})
@@ -144,7 +174,7 @@ class ChaserCompanion:
         dt = 0.0 if self._last_position_t is None else t - self._last_position_t
         if dt < 0:  # vehicle rebooted: start the estimate again
             log.warning("vehicle clock went backwards (%.3f -> %.3f): resetting the chaser estimate", self._last_position_t, t)
-            self.chaser_filter.reset()
+            self._on_vehicle_restart(t)
             dt = 0.0
         self._last_position_t = t
         self.vehicle_time_s = t

@@ -68,6 +68,10 @@ class Mission:
         self.phase_since_s = now
         self._condition_since = None
 
+    def restart(self, now: float, why: str) -> None:
+        """Back to CONNECT whatever the phase (the vehicle rebooted: even a capture latch is void)."""
+        self._enter(MissionPhase.CONNECT, now, why)
+
     def _held(self, condition: bool, now: float, dwell: float) -> bool:
         """True once `condition` has held continuously for `dwell` seconds of vehicle time."""
         if not condition:

@@ -1,0 +1,150 @@
+"""Shared pieces of the multi-process fault tests: start dock-sitl / dock-target / dock-offboard on free loopback
+ports (optionally with the seeded UDP fault proxy between the chaser's companion and the SITL), wait for
+companion phases, and read the outcome from the SITL's own EVENT lines and truth log (never the companion's belief).
+"""
+
+from __future__ import annotations
+
+import socket
+from dataclasses import dataclass
+from pathlib import Path
+
+from experiments.run_folder import Truth, read_truth
+from offboard.demo import DemoPorts, pick_ports, sitl_event
+from offboard.supervisor import Line, Supervisor, console_command, free_port
+from sitl.fault_proxy import FaultProxy, Faults
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+PAPER = CONFIGS / "paper.toml"
+
+
+@dataclass(frozen=True)
+class StackPorts:
+    demo: DemoPorts  # the SITL sends the chaser's offboard link to demo.offboard_remote_base, the target's to +1
+    chaser_listen: int  # where dock-offboard listens: the base itself, or a separate port behind the proxy
+
+    @property
+    def chaser_connection(self) -> str:
+        return f"udpin:127.0.0.1:{self.chaser_listen}"
+
+
+def stack_ports(behind_proxy: bool = False) -> StackPorts:
+    demo = pick_ports()
+    return StackPorts(demo, free_port() if behind_proxy else demo.offboard_remote_base)
+
+
+def start_sitl(sup: Supervisor, config: Path, run_dir: Path, ports: StackPorts, seed: int, speed_factor: float,
+               extra: tuple[str, ...] = (), name: str = "sitl") -> None:
+    sup.start(
+        name,
+        console_command("dock-sitl")
+        + [
+            "--config", str(config),
+            "--seed", str(seed),
+            "--speed-factor", str(speed_factor),
+            "--run-dir", str(run_dir / name),
+            "--offboard-bind-base-port", "0",
+            "--offboard-remote-base-port", str(ports.demo.offboard_remote_base),
+            "--gcs-bind-base-port", "0",
+            "--gcs-remote-port", str(ports.demo.gcs_remote),
+            *extra,
+        ],
+    )
+
+
+def start_target(sup: Supervisor, config: Path, ports: StackPorts, name: str = "target") -> None:
+    sup.start(
+        name,
+        console_command("dock-target")
+        + ["--config", str(config), "--connection", ports.demo.target_connection,
+           "--zenoh-listen", ports.demo.zenoh_endpoint],
+    )
+
+
+def start_offboard(sup: Supervisor, config: Path, run_dir: Path, ports: StackPorts, name: str = "offboard",
+                   exit_after_capture_s: float | None = 1.0) -> None:
+    argv = console_command("dock-offboard") + [
+        "--config", str(config),
+        "--connection", ports.chaser_connection,
+        "--zenoh-connect", ports.demo.zenoh_endpoint,
+        "--run-dir", str(run_dir / name),
+    ]
+    if exit_after_capture_s is not None:
+        argv += ["--exit-after-capture", str(exit_after_capture_s)]
+    sup.start(name, argv)
+
+
+def start_proxy(ports: StackPorts, faults: Faults, seed: int) -> FaultProxy:
+    """The proxy takes the port the SITL sends the chaser's link to and forwards to dock-offboard's listener."""
+    return FaultProxy(ports.demo.offboard_remote_base, ("127.0.0.1", ports.chaser_listen), faults, faults,
+                      seed=seed).start()
+
+
+def start_all(sup: Supervisor, config: Path, run_dir: Path, ports: StackPorts, seed: int, speed_factor: float,
+              sitl_extra: tuple[str, ...] = ()) -> None:
+    start_sitl(sup, config, run_dir, ports, seed, speed_factor, sitl_extra)
+    start_target(sup, config, ports)
+    start_offboard(sup, config, run_dir, ports)
+
+
+# ---- reading lines -------------------------------------------------------------------------------------------
+def progress(line: Line, process: str = "offboard") -> dict | None:
+    if line.process == process and line.tag == "PROGRESS" and isinstance(line.payload, dict):
+        return line.payload
+    return None
+
+
+def phase_is(*phases: str, process: str = "offboard"):
+    def predicate(line: Line) -> bool:
+        p = progress(line, process)
+        return p is not None and p.get("phase") in phases
+
+    return predicate
+
+
+def result_line(sup: Supervisor, name: str = "offboard") -> dict | None:
+    child = sup.children.get(name)
+    if child is None:
+        return None
+    for line in reversed(child.lines):
+        if line.tag == "RESULT" and isinstance(line.payload, dict):
+            return line.payload
+    return None
+
+
+def chaser_mode_events(lines: list[Line]) -> list[dict]:
+    return [l.payload for l in lines if sitl_event(l, "mode") and l.payload.get("vehicle") == "chaser"]
+
+
+def captured(lines: list[Line]) -> bool:
+    return any(sitl_event(l, "captured") for l in lines)
+
+
+def collisions(lines: list[Line]) -> list[dict]:
+    return [l.payload for l in lines if sitl_event(l, "collision")]
+
+
+def stop_and_read_truth(sup: Supervisor, run_dir: Path, name: str = "sitl") -> Truth:
+    """SIGTERM the SITL (it writes truth.npz on the way out) and read its truth log."""
+    sup.stop(name)
+    return read_truth(run_dir / name / "truth.npz")
+
+
+def write_config(path: Path, base: Path = PAPER, **tables: dict) -> Path:
+    """A TOML that `extends` `base` (absolute path) and overrides the given tables (flat string/number keys)."""
+
+    def value(v: object) -> str:
+        return f'"{v}"' if isinstance(v, str) else repr(v)
+
+    lines = [f'extends = "{base.resolve()}"']
+    for table, keys in tables.items():
+        lines.append(f"[{table}]")
+        lines += [f"{k} = {value(v)}" for k, v in keys.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def udp_socket() -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    return s
