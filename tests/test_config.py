@@ -43,3 +43,9 @@ def test_broken_toml_is_a_clear_error(tmp_path):
     bad.write_text("[planner\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_offboard_config(bad)
+
+
+def test_real_px4_config_loads_and_names_a_serial_link():
+    cfg = load_offboard_config(CONFIGS / "real_px4.toml")
+    assert cfg.link.connection.startswith("serial:")
+    assert abs(cfg.vehicles.chaser.hover_thrust * cfg.vehicles.chaser.max_thrust_per_mass - cfg.world.gravity) < 0.05
