@@ -19,7 +19,7 @@ import numpy as np
 from offboard.config import OffboardConfig
 from offboard.estimation.chaser_filter import ChaserFilter
 from offboard.estimation.target_filter import TargetFilter
-from offboard.frames import ThrustMap, attitude_from_tilt, tilt_from_attitude
+from offboard.frames import ThrustMap, attitude_from_tilt, thrust_accel_world, tilt_from_attitude
 from offboard.mission import Mission, MissionInputs, MissionPhase, MissionSettings
 from offboard.planner import ChaserEstimate, Phase, Plan, Planner, PlannerInputError, TargetPrediction
 from offboard.run_log import RunLog
@@ -166,7 +166,8 @@ class ChaserCompanion:
         self.restarts_seen += 1
 
     def _request_rates(self) -> None:
-        self.link.request_rates({32: 50.0, 31: 50.0, 30: 50.0, 245: 5.0})
+        # LOCAL_POSITION_NED and ATTITUDE_QUATERNION at 50 Hz; ATTITUDE off (the same attitude twice per cycle).
+        self.link.request_rates({32: 50.0, 31: 50.0, 30: 0.0, 245: 5.0})
         self._rates_requested = True
 
     def _fuse_position(self, sample: LocalPosition) -> None:
@@ -217,9 +218,8 @@ class ChaserCompanion:
         return tilt_from_attitude(self._attitude.quaternion_enu_flu)
 
     def _world_accel(self) -> np.ndarray:
-        roll, pitch = self._tilt()
-        d = np.array([math.sin(pitch), -math.sin(roll) * math.cos(pitch), math.cos(roll) * math.cos(pitch)])
-        return self._a_T * d - np.array([0.0, 0.0, self.cfg.world.gravity])
+        q = attitude_from_tilt(0.0, 0.0, self.yaw) if self._attitude is None else self._attitude.quaternion_enu_flu
+        return thrust_accel_world(q, self._a_T) - np.array([0.0, 0.0, self.cfg.world.gravity])
 
     def _mission_inputs(self, t: float) -> MissionInputs:
         fresh = self.target_feed.fresh(t) and self.target_filter.initialised
