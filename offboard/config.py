@@ -141,6 +141,9 @@ class EstimatorConfig(_Strict):
     # std of LOCAL_POSITION_NED velocity noise (m/s) for filters given velocity measurements; unset: the number
     # of position_noise_std
     velocity_noise_std: float | None = Field(default=None, gt=0)
+    # window of the target's reported velocities whose line fit gives the prediction's velocity and acceleration
+    # (a target drifting in the wind accelerates; target_filter.py), s; 0 = off (the filter's own state)
+    target_drift_window_s: float = Field(default=0.0, ge=0)
 
 
 class LinkConfig(_Strict):

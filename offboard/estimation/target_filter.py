@@ -14,6 +14,12 @@ Models (``estimator.target_model``):
 
 Measurements: position (``estimator.position_noise_std``) and, when the sample carries it, velocity (the
 target autopilot's own estimate, LOCAL_POSITION_NED vx/vy/vz; noise ``estimator.velocity_noise_std``).
+Drift fit (``estimator.target_drift_window_s`` > 0): a target drifting in the wind accelerates (drag
+k (w - v)), which the CV model, tuned smooth for a steady target, lags by a few cm/s, and its straight-line
+prediction falls behind over the 2.5 s horizon. So when the samples carry velocity, a least-squares line through
+the reported velocities of the last window gives the current velocity and acceleration, and the horizon
+prediction uses those (position stays the filter's). Without velocity samples nothing changes.
+
 Each update carries the sample's vehicle time: the filter predicts to it first, and a sample not newer than
 the last one is dropped and counted. Position innovations are NIS-gated (gating.py); when the gate has
 rejected ``max_consecutive_rejects`` samples in a row (a manoeuvre far outside the model, or a jump) the filter
@@ -82,6 +88,9 @@ class TargetFilter:
             raise ValueError(f"TargetFilter: unknown target_model {self.model!r} (expected 'cv', 'ca' or 'imm')")
         self._order = 2 if self.model == "cv" else 3  # derivatives per axis in the state
         self._q = float(cfg.target_process_accel_std) ** 2  # type: ignore[attr-defined]
+        self._drift_window = float(getattr(cfg, "target_drift_window_s", 0.0) or 0.0)
+        # reported velocities in the drift window; 40 Hz samples, bounded generously
+        self._velocities: deque[tuple[float, np.ndarray]] = deque(maxlen=1024)
         # (block function, noise intensity) per model; one entry except for the IMM
         if self.model == "cv":
             self._models = [(_cv_blocks, self._q)]
@@ -116,6 +125,7 @@ class TargetFilter:
         self.time_s = None
         self.monitor.reset()
         self._rejected.clear()
+        self._velocities.clear()
 
     def _initialise(self, position: np.ndarray, velocity: np.ndarray | None, t: float,
                     velocity_var: float | None = None) -> None:
@@ -134,6 +144,9 @@ class TargetFilter:
             self._imm = IMMEstimator(self._filters, np.array([0.9, 0.1]), np.array([[1 - p, p], [p, 1 - p]]))
         self.time_s = t
         self.initialised = True
+        self._velocities.clear()
+        if velocity is not None and velocity_var is None:
+            self._remember_velocity(t, velocity)
 
     @property
     def _est(self):
@@ -229,8 +242,30 @@ class TargetFilter:
             self._imm.update(zz)
         else:
             self._kf.update(zz)
+        if v is not None:
+            self._remember_velocity(t, v)
         self.counters.updates += 1
         return True
+
+    def _remember_velocity(self, t: float, v: np.ndarray) -> None:
+        if self._drift_window <= 0.0:
+            return
+        self._velocities.append((t, v.copy()))
+        while self._velocities and self._velocities[0][0] < t - self._drift_window:
+            self._velocities.popleft()
+
+    def drift_fit(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(velocity at the last update, acceleration) from the line through the reported velocities of the drift
+        window; None when the fit is off or the window holds too few samples (under half its span)."""
+        if self._drift_window <= 0.0 or len(self._velocities) < 5 or self.time_s is None:
+            return None
+        ts = np.fromiter((t for t, _ in self._velocities), float, len(self._velocities)) - self.time_s
+        if -ts[0] < 0.5 * self._drift_window:
+            return None
+        vs = np.array([v for _, v in self._velocities])
+        tc = ts - ts.mean()
+        a = (tc @ (vs - vs.mean(axis=0))) / float(tc @ tc)
+        return vs.mean(axis=0) - a * ts.mean(), a
 
     def _fit_velocity(self) -> tuple[np.ndarray | None, float | None]:
         """Least-squares velocity through the rejected samples and its variance (None if too few)."""
@@ -257,6 +292,9 @@ class TargetFilter:
         tau = (t0 - self.time_s) + dt * np.arange(n + 1)  # type: ignore[operator]
         p, v = self.state()
         a = self.acceleration
+        fit = self.drift_fit()
+        if fit is not None:
+            v, a = fit
         tt = tau[:, None]
         positions = p + v * tt + 0.5 * a * tt * tt
         velocities = v + a * tt
