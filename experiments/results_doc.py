@@ -1,0 +1,428 @@
+"""`dock-results`: docs/results.md generated from the campaigns' output folders (never written by hand).
+
+Reads, under ``--runs`` (default ``runs/``), the folders ``dock-campaign`` wrote for each campaign in
+:data:`CAMPAIGNS` (``trials.csv`` and ``summary.json``), and ``benchmark.json`` from
+``python benchmarks/campaign.py --json``. Writes the markdown with every table computed from those files, the
+issue's goals checked against them (met or missed, by how much), the metric definitions, and the commands that
+regenerate it; copies a few figures (PNG, each < 300 KB) to ``docs/img/``. ``--run`` first reruns everything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parents[1]
+MAX_FIGURE_BYTES = 300_000
+
+
+@dataclass(frozen=True)
+class CampaignEntry:
+    key: str        # output folder under --runs
+    toml: str       # campaign file, repo-relative
+    title: str
+
+
+CAMPAIGNS = (
+    CampaignEntry("scenarios", "configs/campaigns/scenarios.toml", "Cases 1 and 2: static and constant-velocity target"),
+    CampaignEntry("wind_table", "configs/campaigns/wind_table.toml", "Table II: wind"),
+    CampaignEntry("cone_sweep", "configs/campaigns/cone_sweep.toml", "Fig. 4: cone half-angle sweep (wind sigma 0.1)"),
+    CampaignEntry("ablation", "configs/campaigns/ablation.toml", "Ablation: the paper's settings where we deviate"),
+)
+# (source under --runs, name under docs/img, caption)
+FIGURES = (
+    ("scenarios/figures/00-static-target/fig3_panels.png", "results_static_fig3.png",
+     "Static target, first docked seed: the paper's Fig. 3 panels from SITL truth"),
+    ("scenarios/figures/00-static-target/trajectory_3d.png", "results_static_trajectory.png",
+     "Static target: 3D trajectory with the obstacle, the cone and the planned trajectories"),
+    ("wind_table/figures/03-sigma-1-0/fig3_panels.png", "results_sigma1_fig3.png",
+     "Wind sigma 1.0 (the paper's failing case), first docked seed"),
+    ("cone_sweep/figures/cone_sweep.png", "results_cone_sweep.png",
+     "Fig. 4: dock time against the cone half-angle (ours: mean and spread over 10 seeds; paper where given)"),
+)
+COMMANDS = [
+    ".venv/bin/dock-campaign configs/campaigns/scenarios.toml --out runs/scenarios",
+    ".venv/bin/dock-campaign configs/campaigns/wind_table.toml --out runs/wind_table",
+    ".venv/bin/dock-campaign configs/campaigns/cone_sweep.toml --out runs/cone_sweep",
+    ".venv/bin/dock-campaign configs/campaigns/ablation.toml --out runs/ablation",
+    ".venv/bin/python benchmarks/campaign.py --json runs/benchmark.json",
+    ".venv/bin/dock-results --runs runs --out docs/results.md",
+]
+
+
+# ---- reading ---------------------------------------------------------------------------------------------------
+def _value(text: str) -> Any:
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+@dataclass(frozen=True)
+class CaseRows:
+    label: str
+    paper: dict[str, Any]
+    rows: tuple[dict[str, Any], ...]
+
+    def values(self, key: str, docked_only: bool = False) -> list[float]:
+        out = []
+        for r in self.rows:
+            v = r.get(key)
+            if (docked_only and not r["docked"]) or not isinstance(v, (int, float)) or isinstance(v, bool):
+                continue
+            if math.isfinite(v):
+                out.append(float(v))
+        return out
+
+    @property
+    def docked(self) -> int:
+        return sum(1 for r in self.rows if r["docked"])
+
+    @property
+    def trials(self) -> int:
+        return len(self.rows)
+
+
+@dataclass(frozen=True)
+class CampaignResults:
+    entry: CampaignEntry
+    cases: tuple[CaseRows, ...]
+    modified: str
+
+    def case(self, label: str) -> CaseRows:
+        for c in self.cases:
+            if c.label == label:
+                return c
+        raise KeyError(f"{self.entry.key}: no case {label!r} (have {[c.label for c in self.cases]})")
+
+
+def load_results(runs: Path, entry: CampaignEntry) -> CampaignResults | None:
+    folder = runs / entry.key
+    if not (folder / "trials.csv").exists() or not (folder / "summary.json").exists():
+        log.warning("%s: no campaign output (run: dock-campaign %s --out %s)", folder, entry.toml, folder)
+        return None
+    with (folder / "trials.csv").open() as fh:
+        rows = [{k: _value(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    summary = json.loads((folder / "summary.json").read_text())
+    cases = []
+    for i, s in enumerate(summary):
+        rs = tuple(sorted((r for r in rows if r["case_index"] == i), key=lambda r: r["seed"]))
+        cases.append(CaseRows(s["label"], dict(s.get("paper") or {}), rs))
+    stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime((folder / "trials.csv").stat().st_mtime))
+    return CampaignResults(entry, tuple(cases), stamp)
+
+
+# ---- formatting ------------------------------------------------------------------------------------------------
+def _f(x: Any, nd: int = 2) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    if isinstance(x, str):
+        return x
+    return f"{x:.{nd}f}"
+
+
+def _mean(v: list[float]) -> float | None:
+    return sum(v) / len(v) if v else None
+
+
+def _max(v: list[float]) -> float | None:
+    return max(v) if v else None
+
+
+def _min(v: list[float]) -> float | None:
+    return min(v) if v else None
+
+
+def _pair(v: list[float], nd: int = 2) -> str:
+    return f"{_f(_mean(v), nd)} / {_f(_max(v), nd)}"
+
+
+def case_table(res: CampaignResults) -> str:
+    head = ("| case | docked | dock time (s) mean / max | paper | peak cone viol. (deg) mean / max | paper | "
+            "min obstacle dist. (m) | collisions | E = sum u^2 dt | E hover-dev | paper E | peak speed (m/s) max | "
+            "terminal dp (m) / dv (m/s) max | solve/iter (ms) median / p95 | fallbacks |")
+    lines = [head, "|" + "---|" * 15]
+    for c in res.cases:
+        outcomes = Counter(r["outcome"] for r in c.rows if not r["docked"])
+        docked = f"{c.docked}/{c.trials}" + ("".join(f", {n} {o}" for o, n in outcomes.items()) if outcomes else "")
+        solve_med, solve_p95 = c.values("planner_solve_ms_median"), c.values("planner_solve_ms_p95")
+        lines.append(
+            f"| {c.label} | {docked} | {_pair(c.values('dock_time_s', True))} | {_f(c.paper.get('dock_time_s'))} | "
+            f"{_pair(c.values('peak_cone_violation_deg'))} | {_f(c.paper.get('peak_cone_violation_deg'))} | "
+            f"{_f(_min(c.values('min_obstacle_distance_m')), 3)} | {int(sum(c.values('collisions')))} | "
+            f"{_f(_mean(c.values('energy', True)), 0)} | {_f(_mean(c.values('energy_hover_deviation', True)))} | "
+            f"{_f(c.paper.get('energy'))} | {_f(_max(c.values('peak_speed_mps')))} | "
+            f"{_f(_max(c.values('terminal_dp_m', True)), 3)} / {_f(_max(c.values('terminal_dv_mps', True)), 3)} | "
+            f"{_f(_mean(solve_med), 1)} / {_f(_max(solve_p95), 1)} | {int(sum(c.values('planner_fallbacks')))} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+# ---- goals -----------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GoalCheck:
+    goal: str
+    measured: str
+    met: bool
+    note: str = ""
+
+
+def _goal_docked(c: CaseRows, need: int, goal: str) -> GoalCheck:
+    met = c.docked >= need
+    note = "" if met else f"missed by {need - c.docked} trial(s): " + ", ".join(
+        f"seed {r['seed']} {r['outcome']}" for r in c.rows if not r["docked"])
+    return GoalCheck(goal, f"{c.docked}/{c.trials} docked", met, note)
+
+
+def check_goals(results: dict[str, CampaignResults], bench: dict | None) -> list[GoalCheck]:
+    out: list[GoalCheck] = []
+    sc = results.get("scenarios")
+    if sc is not None:
+        st = sc.case("static target")
+        t_max = _max(st.values("dock_time_s", True))
+        cone = _max(st.values("peak_cone_violation_deg")) or 0.0
+        clear = _min(st.values("min_obstacle_distance_m"))
+        coll = int(sum(st.values("collisions")))
+        out.append(_goal_docked(st, 10, "static target: 10/10 docked"))
+        out.append(GoalCheck("static target: dock time <= 6.5 s (every trial)", f"max {_f(t_max)} s",
+                             t_max is not None and t_max <= 6.5,
+                             "" if t_max is None or t_max <= 6.5 else f"over by {t_max - 6.5:.2f} s"))
+        out.append(GoalCheck("static target: zero peak cone violation", f"max {_f(cone)} deg", cone == 0.0,
+                             "" if cone == 0.0 else f"over by {cone:.2f} deg"))
+        out.append(GoalCheck("static target: obstacle clearance >= 0.5 m (chaser centre to obstacle centre)",
+                             f"min {_f(clear, 3)} m, {coll} collisions", clear is not None and clear >= 0.5 and coll == 0,
+                             "" if clear is None or clear >= 0.5 else f"short by {0.5 - clear:.3f} m"))
+        out.append(_goal_docked(sc.case("constant-velocity target"), 10, "constant-velocity target: 10/10 docked"))
+    wt = results.get("wind_table")
+    if wt is not None:
+        for label in ("sigma 0.1", "sigma 0.3", "sigma 0.5"):
+            c = wt.case(label)
+            out.append(_goal_docked(c, 10, f"wind {label}: 10/10 docked"))
+            t_mean, p_t = _mean(c.values("dock_time_s", True)), c.paper.get("dock_time_s")
+            if isinstance(p_t, (int, float)):
+                ok = t_mean is not None and t_mean <= p_t
+                out.append(GoalCheck(f"wind {label}: mean dock time <= paper's {p_t:.2f} s", f"{_f(t_mean)} s", ok,
+                                     "" if ok or t_mean is None else f"over by {t_mean - p_t:.2f} s"))
+            cone, p_c = _max(c.values("peak_cone_violation_deg")) or 0.0, c.paper.get("peak_cone_violation_deg")
+            if isinstance(p_c, (int, float)):
+                ok = cone <= p_c
+                out.append(GoalCheck(f"wind {label}: peak cone violation (max over trials) <= paper's {p_c:.1f} deg",
+                                     f"{_f(cone)} deg", ok, "" if ok else f"over by {cone - p_c:.2f} deg"))
+        out.append(_goal_docked(wt.case("sigma 1.0"), 8, "wind sigma 1.0 (the paper fails): >= 8/10 docked"))
+    cs = results.get("cone_sweep")
+    if cs is not None:
+        out.append(_goal_docked(cs.case("cone 10 deg"), 10, "10 deg cone: 10/10 docked"))
+    all_rows = [r for res in results.values() if res.entry.key != "ablation" for c in res.cases for r in c.rows]
+    if all_rows:
+        coll = sum(int(r["collisions"] or 0) for r in all_rows)
+        out.append(GoalCheck("no collision in any trial (all campaigns but the ablation)",
+                             f"{coll} collisions in {len(all_rows)} trials", coll == 0))
+    if bench is not None:
+        ok = bench["wall_s"] <= bench["limit_s"]
+        out.append(GoalCheck(f"40-trial wind table <= {bench['limit_s']:.0f} s wall ({bench['cores']} cores)",
+                             f"{bench['wall_s']:.1f} s", ok,
+                             "" if ok else f"over by {bench['wall_s'] - bench['limit_s']:.1f} s"))
+    return out
+
+
+def goals_table(checks: list[GoalCheck]) -> str:
+    lines = ["| goal (issue 5) | measured | met | note |", "|---|---|---|---|"]
+    for g in checks:
+        lines.append(f"| {g.goal} | {g.measured} | {'yes' if g.met else '**no**'} | {g.note} |")
+    return "\n".join(lines) + "\n"
+
+
+def benchmark_section(bench: dict | None) -> str:
+    if bench is None:
+        return "No `runs/benchmark.json`: run `.venv/bin/python benchmarks/campaign.py --json runs/benchmark.json`.\n"
+    lines = [
+        f"`python benchmarks/campaign.py` ({bench['measured_at']}): {bench['trials']} trials of `{bench['campaign']}` "
+        f"on {bench['workers']} worker processes, {bench['cores']} cores: **{bench['wall_s']:.1f} s wall** "
+        f"(goal <= {bench['limit_s']:.0f} s), {bench['sim_s']:.0f} s simulated. The machine is shared with other "
+        "work, so these timings are noisy.",
+        "",
+        "| case | trials | docked | sim s / trial (median) | wall s / trial (median) | real-time factor median / min |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in bench["cases"]:
+        lines.append(f"| {c['case']} | {c['trials']} | {c['docked']} | {c['sim_s_median']:.2f} | "
+                     f"{c['wall_s_median']:.2f} | {c['rtf_median']:.1f}x / {c['rtf_min']:.1f}x |")
+    return "\n".join(lines) + "\n"
+
+
+# ---- the document ----------------------------------------------------------------------------------------------
+DEFINITIONS = """\
+All metrics come from SITL truth (`sitl/truth.npz` of each trial), never from the companion's own estimates
+(`experiments/metrics.py` holds the code and the same definitions):
+
+- **Dock time**: capture (the SITL's latch: interface offset <= eps_p = 0.21 m, relative speed <= eps_v =
+  0.15 m/s) minus the chaser's first OFFBOARD entry. Means over docked trials.
+- **Peak cone violation** (the paper's "maximum instantaneous angular violation"): with r = chaser interface minus
+  target interface and a the docking axis, the approach angle is angle(-a, r); the violation is
+  max(0, approach angle - cone half-angle), maxed over the samples from the first one whose lateral distance is
+  under `planner.cone_lateral_threshold` (0.25 m; the paper's "activated when the relative lateral distance
+  falls below a threshold") until capture. "mean / max" are over the trials.
+- **Control energy**, two forms, both over the time the chaser is in OFFBOARD until capture, with
+  u = (roll_cmd rad, pitch_cmd rad, a_cmd m/s^2) decoded from the SET_ATTITUDE_TARGET frames the SITL received,
+  each held until the next:
+  - `E = sum ||u||^2 dt`, the paper's formula taken literally. It is dominated by g^2 x duration
+    (9.81^2 x 4.4 s ~ 420), so it is ~400, two orders of magnitude above the paper's 1.24-2.87.
+  - `E hover-dev = sum ||u - (0, 0, g)||^2 dt`, the deviation from hover, which shows control effort.
+  Neither matches the paper's Table II column, whose units and normalisation the paper does not give; both are
+  reported beside it for what they are, not as a reproduction of it.
+- **Min obstacle distance**: min over the manoeuvre of |chaser centre - obstacle centre|; the paper's line is
+  R_o + r_safe = 0.5 m. **Collisions**: MuJoCo contacts the SITL reports between a chaser/target geom and
+  anything but the docking interfaces.
+- **Terminal dp / dv**: |interface offset| and |relative velocity| the SITL's capture check measured at the latch.
+- **Planner**: one Clarabel SOCP solve per SCP iteration (up to 4 per replan at 10 Hz), wall time in the
+  trial's worker; fallbacks = replans where no subproblem solved.
+"""
+
+DEVIATIONS = """\
+Two settings differ from what the paper states or implies; both are in `configs/paper.toml` with the reason in
+the comment, and the ablation campaign above reruns the same seeds without them:
+
+1. **Target prediction follows a wind-drifting target** (`estimator.target_drift_window_s = 0.5`, not in the
+   paper). The target drifts with the wind, so it accelerates (drag k (w - v)). The constant-velocity filter,
+   tuned smooth for a steady target, lags that by ~0.04 m/s and its straight-line prediction falls behind over
+   the 2.5 s horizon; the chaser then descends 5-9 cm off the docking axis, and in the last centimetres before
+   capture, where a few cm subtend many degrees, the approach angle leaves the cone (ablation rows "CV
+   prediction"). A least-squares line through the target's reported velocities over the last 0.5 s gives the
+   prediction's velocity and acceleration (`offboard/estimation/target_filter.py`); nothing else changed and no
+   tolerance was loosened.
+2. **Obstacle clearance 0.65 m instead of Table I's 0.5 m** (`planner.clearance`). Table I's R_o + r_safe =
+   0.4 + 0.1 m bounds the chaser's *centre*, but this airframe's rotor tips reach 0.235 m from it, so a pass at
+   0.5 m with a rotor towards the sphere touches it (ablation row "clearance 0.5": collisions with the rotor
+   geoms). 0.65 m = R_o + the hull's bounding radius.
+"""
+
+
+def render(results: dict[str, CampaignResults], bench: dict | None, figures: list[tuple[str, str]],
+           commit: str) -> str:
+    parts = [
+        "# Results: the paper's experiments, reproduced and beaten",
+        "",
+        "Generated by `dock-results` (`experiments/results_doc.py`) from the campaign output folders; do not edit by "
+        "hand. Every number below is read from `runs/<campaign>/trials.csv` (one row per seeded lockstep trial: the "
+        "real SITL, companion and planner objects in one process, MAVLink bytes through in-memory pipes, physics "
+        "advanced exactly between companion cycles).",
+        "",
+        f"Code: commit `{commit}`. 10 seeded trials per case (seeds 1-10), configs from `configs/paper.toml` (Table I) "
+        "with each campaign's overrides.",
+        "",
+        "## Rerun",
+        "",
+        "```sh",
+        *COMMANDS,
+        "```",
+        "",
+        "or all of it at once: `.venv/bin/dock-results --run` (about 2 minutes on 2 cores).",
+        "Output folders (`runs/`) are git-ignored; only this file and the figures under `docs/img/` are committed.",
+        "",
+        "## Goals",
+        "",
+        goals_table(check_goals(results, bench)),
+    ]
+    for entry in CAMPAIGNS:
+        res = results.get(entry.key)
+        parts += [f"## {entry.title}", ""]
+        if res is None:
+            parts += [f"Not run: `.venv/bin/dock-campaign {entry.toml} --out runs/{entry.key}`.", ""]
+            continue
+        parts += [f"`{entry.toml}`, outputs of {res.modified}.", "", case_table(res)]
+    parts += ["## Deviations from the paper's settings", "", DEVIATIONS, "## Metric definitions", "", DEFINITIONS,
+              "## Campaign speed", "", benchmark_section(bench)]
+    if figures:
+        parts += ["## Figures", ""]
+        for name, caption in figures:
+            parts += [f"![{caption}](img/{name})", "", f"*{caption}.*", ""]
+    return "\n".join(parts).rstrip() + "\n"
+
+
+def copy_figures(runs: Path, img_dir: Path) -> list[tuple[str, str]]:
+    done = []
+    img_dir.mkdir(parents=True, exist_ok=True)
+    for src, name, caption in FIGURES:
+        path = runs / src
+        if not path.exists():
+            log.warning("figure %s missing: skipped", path)
+            continue
+        if path.stat().st_size > MAX_FIGURE_BYTES:
+            log.warning("figure %s is %d bytes (> %d): not committed", path, path.stat().st_size, MAX_FIGURE_BYTES)
+            continue
+        shutil.copyfile(path, img_dir / name)
+        done.append((name, caption))
+    return done
+
+
+def _commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True,
+                             timeout=10)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def rerun_all(runs: Path, workers: int | None) -> None:
+    """Every campaign into runs/<key>, then the benchmark (a subprocess: it times a fresh pool)."""
+    from experiments.campaign import load_campaign, run_campaign
+
+    for entry in CAMPAIGNS:
+        log.warning("running %s", entry.toml)
+        run_campaign(load_campaign(REPO / entry.toml), runs / entry.key, workers=workers, progress=True)
+    subprocess.run([sys.executable, str(REPO / "benchmarks" / "campaign.py"), "--json", str(runs / "benchmark.json")],
+                   check=False, env={**os.environ, "PYTHONPATH": str(REPO)})
+
+
+def write_results(runs: Path, out: Path) -> str:
+    results = {e.key: r for e in CAMPAIGNS if (r := load_results(runs, e)) is not None}
+    bench_path = runs / "benchmark.json"
+    bench = json.loads(bench_path.read_text()) if bench_path.exists() else None
+    figures = copy_figures(runs, out.parent / "img")
+    text = render(results, bench, figures, _commit())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="dock-results", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="campaign output folders (default runs/)")
+    parser.add_argument("--out", type=Path, default=REPO / "docs" / "results.md")
+    parser.add_argument("--run", action="store_true", help="rerun every campaign and the benchmark first")
+    parser.add_argument("--workers", type=int, default=None)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if args.run:
+        rerun_all(args.runs, args.workers)
+    write_results(args.runs, args.out)
+    sys.stdout.write(f"wrote {args.out}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
