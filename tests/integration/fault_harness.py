@@ -14,8 +14,11 @@ from offboard.demo import DemoPorts, pick_ports, sitl_event
 from offboard.supervisor import Line, Supervisor, console_command, free_port
 from sitl.fault_proxy import FaultProxy, Faults
 
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+REPO = Path(__file__).resolve().parents[2]
+CONFIGS = REPO / "configs"
 PAPER = CONFIGS / "paper.toml"
+# The children import this checkout's packages, whichever checkout the shared venv's editable install points at.
+CHILD_ENV = {"PYTHONPATH": str(REPO)}
 
 
 @dataclass(frozen=True)
@@ -49,6 +52,7 @@ def start_sitl(sup: Supervisor, config: Path, run_dir: Path, ports: StackPorts, 
             "--gcs-remote-port", str(ports.demo.gcs_remote),
             *extra,
         ],
+        env=CHILD_ENV,
     )
 
 
@@ -58,6 +62,7 @@ def start_target(sup: Supervisor, config: Path, ports: StackPorts, name: str = "
         console_command("dock-target")
         + ["--config", str(config), "--connection", ports.demo.target_connection,
            "--zenoh-listen", ports.demo.zenoh_endpoint],
+        env=CHILD_ENV,
     )
 
 
@@ -71,7 +76,7 @@ def start_offboard(sup: Supervisor, config: Path, run_dir: Path, ports: StackPor
     ]
     if exit_after_capture_s is not None:
         argv += ["--exit-after-capture", str(exit_after_capture_s)]
-    sup.start(name, argv)
+    sup.start(name, argv, env=CHILD_ENV)
 
 
 def start_proxy(ports: StackPorts, faults: Faults, seed: int) -> FaultProxy:
@@ -148,3 +153,40 @@ def udp_socket() -> socket.socket:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     return s
+
+
+# ---- garbage MAVLink -------------------------------------------------------------------------------------------
+def autopilot_frames(sysid: int = 1) -> list[bytes]:
+    """Real MAVLink 2 frames as the chaser's autopilot sends them (what gets truncated and bit-flipped)."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    msgs = [
+        mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 129, 0x06000000, 4),
+        mav.local_position_ned_encode(1000, 0.5, -0.2, -3.0, 0.1, 0.0, 0.0),
+        mav.attitude_quaternion_encode(1000, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, [0.0] * 4),
+        mav.statustext_encode(6, b"docking captured"),
+        mav.command_ack_encode(176, 0, 0, 0, 245, 191),
+    ]
+    return [bytes(m.pack(mav)) for m in msgs]
+
+
+def garbage_datagrams(rng, frames: list[bytes], n: int) -> list[bytes]:
+    """n datagrams in thirds: random bytes (every third of those starts with the MAVLink 2 magic 0xFD), real
+    frames cut short, real frames with 1 or 3 bits flipped (odd counts: the X.25 CRC catches every one)."""
+    out = []
+    for k in range(n):
+        kind = k % 3
+        frame = frames[k % len(frames)]
+        if kind == 0:
+            data = bytearray(rng.integers(0, 256, size=int(rng.integers(1, 300)), dtype="uint8").tobytes())
+            if k % 9 == 0:
+                data[0] = 0xFD
+        elif kind == 1:
+            data = bytearray(frame[: int(rng.integers(1, len(frame)))])
+        else:
+            data = bytearray(frame)
+            for bit in rng.choice(len(data) * 8, size=int(rng.choice([1, 3])), replace=False):
+                data[bit // 8] ^= 1 << (bit % 8)
+        out.append(bytes(data))
+    return out
