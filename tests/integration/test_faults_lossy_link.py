@@ -1,0 +1,65 @@
+"""Docking through the seeded UDP fault proxy: 20 % loss and 50 ms delay in each direction of the chaser's
+MAVLink link (multi-process, speed factor 1, so the 50 ms are 50 ms of vehicle time too).
+
+    dock-sitl --(chaser offboard link)--> FaultProxy --> dock-offboard      (dock-target talks to the SITL directly)
+
+Outcome from SITL truth: its capture and collision EVENT lines. Needs >= 9 of 10 seeds docked, no collision in any.
+"""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from fault_harness import PAPER, captured, collisions, result_line, stack_ports, start_offboard, start_proxy, start_sitl, start_target
+from offboard.demo import is_capture
+from offboard.supervisor import Supervisor
+from sitl.fault_proxy import Faults
+
+pytestmark = pytest.mark.integration
+
+LOSSY = Faults(drop=0.2, delay_s=0.05)
+SEEDS = range(1, 11)
+WALL_LIMIT_S = 25.0  # a docking run takes ~5 s of flight here; the rest is start-up and a generous margin
+
+
+def _one_seed(run_dir, seed: int) -> dict:
+    ports = stack_ports(behind_proxy=True)
+    proxy = start_proxy(ports, LOSSY, seed)
+    try:
+        with Supervisor(run_dir) as sup:
+            start_sitl(sup, PAPER, run_dir, ports, seed, 1.0)
+            start_target(sup, PAPER, ports)
+            start_offboard(sup, PAPER, run_dir, ports)
+            got = sup.wait_for(is_capture, timeout=WALL_LIMIT_S)
+            if got is not None:
+                try:  # it exits by itself once it has heard the capture STATUSTEXT (which a lossy link may eat)
+                    sup.children["offboard"].popen.wait(timeout=3)
+                except subprocess.TimeoutExpired:
+                    pass
+            sup.stop_all()  # SIGTERM: dock-offboard still prints its RESULT line
+            lines = sup.children["sitl"].lines
+            return {
+                "seed": seed,
+                "docked": captured(lines),
+                "capture_t": None if got is None else got.payload["t"],
+                "collisions": len(collisions(lines)),
+                "offboard": result_line(sup),
+            }
+    finally:
+        proxy.stop()
+        counters = proxy.counters
+        print(f"proxy seed {seed}: to companion {counters.to_companion}, to vehicle {counters.to_vehicle}")
+
+
+def test_docks_in_9_of_10_seeds_through_20_percent_loss_and_50_ms_delay_without_collision(tmp_path):
+    results = [_one_seed(tmp_path / f"seed{seed}", seed) for seed in SEEDS]
+    for r in results:
+        o = r["offboard"] or {}
+        print(f"MEASURED seed {r['seed']}: docked={r['docked']} capture_t={r['capture_t']} collisions={r['collisions']} "
+              f"offboard_phase={o.get('phase')} aborts={o.get('aborts')} fallbacks={o.get('fallbacks')} plans={o.get('plans')} "
+              f"rx_junk={(o.get('link') or {}).get('rx_junk')}")
+    docked = sum(r["docked"] for r in results)
+    assert docked >= 9, f"only {docked}/10 docked: {results}"
+    assert all(r["collisions"] == 0 for r in results), [r for r in results if r["collisions"]]
