@@ -282,8 +282,9 @@ All metrics come from SITL truth (`sitl/truth.npz` of each trial), never from th
 - **Peak cone violation** (the paper's "maximum instantaneous angular violation"): with r = chaser interface minus
   target interface and a the docking axis, the approach angle is angle(-a, r); the violation is
   max(0, approach angle - cone half-angle), maxed over the samples from the first one whose lateral distance is
-  under `planner.cone_lateral_threshold` (0.25 m; the paper's "activated when the relative lateral distance
-  falls below a threshold") until capture. "mean / max" are over the trials.
+  under `planner.cone_lateral_threshold` (0.25 m, scaled to the cone for 10 and 20 deg, see Deviations; the
+  paper's "activated when the relative lateral distance falls below a threshold") until capture. "mean / max"
+  are over the trials.
 - **Control energy**, two forms, both over the time the chaser is in OFFBOARD until capture, with
   u = (roll_cmd rad, pitch_cmd rad, a_cmd m/s^2) decoded from the SET_ATTITUDE_TARGET frames the SITL received,
   each held until the next:
@@ -293,8 +294,8 @@ All metrics come from SITL truth (`sitl/truth.npz` of each trial), never from th
   Neither matches the paper's Table II column, whose units and normalisation the paper does not give; both are
   reported beside it for what they are, not as a reproduction of it.
 - **Min obstacle distance**: min over the manoeuvre of |chaser centre - obstacle centre|; the paper's line is
-  R_o + r_safe = 0.5 m. **Collisions**: MuJoCo contacts the SITL reports between a chaser/target geom and
-  anything but the docking interfaces.
+  R_o + r_safe = 0.5 m. **Collisions**: new MuJoCo contact episodes the SITL reports of a chaser or target geom
+  with an obstacle, the other vehicle before the latch, or the ground (outside a landing).
 - **Terminal dp / dv**: |interface offset| and |relative velocity| the SITL's capture check measured at the latch.
 - **Planner**: one Clarabel SOCP solve per SCP iteration (up to 4 per replan at 10 Hz), wall time in the
   trial's worker; fallbacks = replans where no subproblem solved.
@@ -302,7 +303,7 @@ All metrics come from SITL truth (`sitl/truth.npz` of each trial), never from th
 
 DEVIATIONS = """\
 Two settings differ from what the paper states or implies; both are in `configs/paper.toml` with the reason in
-the comment, and the ablation campaign above reruns the same seeds without them:
+the comment, and the ablation campaign above reruns the same seeds without them; a third concerns the sweep only:
 
 1. **Target prediction follows a wind-drifting target** (`estimator.target_drift_window_s = 0.5`, not in the
    paper). The target drifts with the wind, so it accelerates (drag k (w - v)). The constant-velocity filter,
@@ -315,7 +316,20 @@ the comment, and the ablation campaign above reruns the same seeds without them:
 2. **Obstacle clearance 0.65 m instead of Table I's 0.5 m** (`planner.clearance`). Table I's R_o + r_safe =
    0.4 + 0.1 m bounds the chaser's *centre*, but this airframe's rotor tips reach 0.235 m from it, so a pass at
    0.5 m with a rotor towards the sphere touches it (ablation row "clearance 0.5": collisions with the rotor
-   geoms). 0.65 m = R_o + the hull's bounding radius.
+   geoms). 0.65 m = R_o + the hull's bounding radius. Dock times stay the same; the wider detour costs control
+   effort (compare the hover-deviation energy of that row with the constant-velocity row above).
+3. **Cone sweep: the cone switch scaled to the cone** (`configs/campaigns/cone_sweep.toml`, 10 and 20 deg only).
+   The cone switches on below `planner.cone_lateral_threshold` = 0.25 m of lateral offset; at the 0.6 m standoff
+   height that is 22.6 deg off the axis, so for narrower cones the metric's window would open while the chaser is
+   still aligning outside the cone (the planner itself latches the cone only 3 deg inside it; the dock times are
+   the same either way). Those cases use standoff_height x tan(half-angle). The ablation row "cone switch at
+   0.25 m" shows the unscaled numbers: its violation is that alignment phase.
+
+What remains in the 10 deg cone is real: in the last ~15 cm before the latch a 10 deg cone leaves ~2.5 cm of
+lateral room, and the chaser's position estimate is about as noisy as its 2 cm measurements (Table I's position
+process noise 0.05 m^2/s makes the filter follow each sample). The ablation row with a smaller position process
+noise shows how much of it that explains; it is not adopted because it changes a Table I number and the
+estimator's outlier gating that the fault tests exercise.
 """
 
 
