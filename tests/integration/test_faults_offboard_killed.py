@@ -29,7 +29,7 @@ def _failsafe_hold(line) -> bool:
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
-def test_offboard_killed_mid_approach_vehicle_holds_within_1_2_s_without_altitude_loss_or_collision(tmp_path, seed):
+def test_offboard_killed_mid_approach_vehicle_holds_within_1_2_s_sinks_under_0_3_m_in_hold_without_collision(tmp_path, seed):
     ports = stack_ports()
     with Supervisor(tmp_path) as sup:
         start_all(sup, PAPER, tmp_path, ports, seed, SPEED)
