@@ -9,10 +9,13 @@ Outcome from SITL truth: its capture and collision EVENT lines. Needs >= 9 of 10
 from __future__ import annotations
 
 import subprocess
+import time
 
 import pytest
 
-from fault_harness import PAPER, captured, collisions, result_line, stack_ports, start_offboard, start_proxy, start_sitl, start_target
+from fault_harness import (
+    PAPER, captured, collisions, phase_is, result_line, stack_ports, start_offboard, start_proxy, start_sitl, start_target,
+)
 from offboard.demo import is_capture
 from offboard.supervisor import Supervisor
 from sitl.fault_proxy import Faults
@@ -63,3 +66,34 @@ def test_docks_in_9_of_10_seeds_through_20_percent_loss_and_50_ms_delay_without_
     docked = sum(r["docked"] for r in results)
     assert docked >= 9, f"only {docked}/10 docked: {results}"
     assert all(r["collisions"] == 0 for r in results), [r for r in results if r["collisions"]]
+
+
+def test_link_blackout_mid_approach_vehicle_holds_then_companion_reconnects_and_docks(tmp_path):
+    """Both directions of the chaser's link cut for 3 s mid-approach (same SITL, no restart): the vehicle's
+    failsafe Hold within COM_OF_LOSS_T, the companion back to "connect"; link restored -> mission re-entered, docked."""
+    ports = stack_ports(behind_proxy=True)
+    proxy = start_proxy(ports, Faults(), seed=1)
+    try:
+        with Supervisor(tmp_path) as sup:
+            start_sitl(sup, PAPER, tmp_path, ports, 5, 1.0)
+            start_target(sup, PAPER, ports)
+            start_offboard(sup, PAPER, tmp_path, ports)
+            assert sup.wait_for(phase_is("approach"), timeout=60) is not None
+            blackout = Faults(drop=1.0)
+            proxy.faults["to_companion"] = blackout  # the proxy reads its fault model per datagram
+            proxy.faults["to_vehicle"] = blackout
+            hold = sup.wait_for(lambda l: l.process == "sitl" and l.tag == "EVENT" and l.payload.get("kind") == "mode"
+                                and l.payload.get("vehicle") == "chaser" and l.payload.get("failsafe") is True, timeout=5)
+            assert hold is not None and hold.payload["mode"] == "AUTO.LOITER", "no failsafe Hold in the blackout"
+            assert sup.wait_for(phase_is("connect"), timeout=5) is not None, "companion did not notice the loss"
+            time.sleep(1.0)
+            proxy.faults["to_companion"] = proxy.faults["to_vehicle"] = Faults()
+            assert sup.wait_for(phase_is("standoff", "approach"), timeout=10) is not None, "no re-entry"
+            got = sup.wait_for(is_capture, timeout=40)
+            assert got is not None, "not docked after the link came back"
+            sup.stop_all()
+            lines = sup.children["sitl"].lines
+    finally:
+        proxy.stop()
+    assert collisions(lines) == []
+    print(f"MEASURED blackout: failsafe Hold at t={hold.payload['t']:.2f} s, docked at t={got.payload['t']:.2f} s")
