@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from fault_harness import PAPER, captured, collisions, result_line, stack_ports, start_all, start_sitl, write_config
-from offboard.demo import is_capture, sitl_event
+from offboard.demo import is_capture
 from offboard.supervisor import Supervisor
 from offboard.vehicle_link import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE, VehicleLink
 
