@@ -121,12 +121,17 @@ def chaser_mode_events(lines: list[Line]) -> list[dict]:
     return [l.payload for l in lines if sitl_event(l, "mode") and l.payload.get("vehicle") == "chaser"]
 
 
+def _event(line: Line, kind: str) -> bool:
+    """An EVENT line of this kind from any SITL process (a restarted one runs under another name)."""
+    return line.tag == "EVENT" and isinstance(line.payload, dict) and line.payload.get("kind") == kind
+
+
 def captured(lines: list[Line]) -> bool:
-    return any(sitl_event(l, "captured") for l in lines)
+    return any(_event(l, "captured") for l in lines)
 
 
 def collisions(lines: list[Line]) -> list[dict]:
-    return [l.payload for l in lines if sitl_event(l, "collision")]
+    return [l.payload for l in lines if _event(l, "collision")]
 
 
 def stop_and_read_truth(sup: Supervisor, run_dir: Path, name: str = "sitl") -> Truth:

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from fault_harness import PAPER, phase_is, progress, stack_ports, start_all, start_sitl
+from fault_harness import PAPER, captured, collisions, phase_is, progress, stack_ports, start_all, start_sitl
 from offboard.supervisor import Supervisor
 
 pytestmark = pytest.mark.integration
@@ -44,27 +44,19 @@ def test_sitl_restart_mid_approach_companion_drops_to_connect_then_re_enters_the
         resumed = sup.wait_for(phase_is("standoff", "approach"), timeout=15)
         assert resumed is not None, "companion did not re-enter its mission after the restart"
         assert resumed.payload["t"] < 10.0, "phase reported on the old vehicle clock"
-        captured = sup.wait_for(lambda l: l.process == "sitl2" and sitl_event_any(l, "captured"), timeout=40)
-        assert captured is not None, "not docked after the restart"
+        capture = sup.wait_for(lambda l: l.process == "sitl2" and captured([l]), timeout=40)
+        assert capture is not None, "not docked after the restart"
         sup.children["offboard"].popen.wait(timeout=10)
         offboard_log = (tmp_path / "offboard.log").read_text()
         sitl2_lines = sup.children["sitl2"].lines
     assert "link lost" in offboard_log and "clock went backwards" in offboard_log
-    assert collisions_of(sitl2_lines) == []
+    assert collisions(sitl2_lines) == []
     phases = [p["phase"] for l in sup.children["offboard"].lines if (p := progress(l))]
     order = _dedup(phases)
     assert _in_order(order, ["approach", "connect", "standoff", "approach", "captured"]), order
     print(f"MEASURED noticed after {noticed_s:.2f} s (link timeout {LINK_TIMEOUT_S} s); re-entered "
-          f"{resumed.wall - t_restart:.2f} s after the restart; docked at restarted-SITL t={captured.payload['t']:.2f} s; "
+          f"{resumed.wall - t_restart:.2f} s after the restart; docked at restarted-SITL t={capture.payload['t']:.2f} s; "
           f"phase sequence {order}")
-
-
-def sitl_event_any(line, kind: str) -> bool:
-    return line.tag == "EVENT" and isinstance(line.payload, dict) and line.payload.get("kind") == kind
-
-
-def collisions_of(lines) -> list:
-    return [l.payload for l in lines if sitl_event_any(l, "collision")]
 
 
 def _in_order(seq: list[str], wanted: list[str]) -> bool:
