@@ -30,6 +30,9 @@ VEHICLE_NAMES = ("chaser", "target")
 COM_OBL_RC_ACT_HOLD = 5.0  # PX4's enum value for "Hold mode"
 
 
+CAPTURE_REPEAT_S = 1.0  # re-announce the capture latch this often
+
+
 @dataclass(frozen=True)
 class LinkSpec:
     """One link to build for a vehicle: its name ("offboard", "gcs"), transport and default stream rates."""
@@ -59,6 +62,7 @@ class SitlStack:
         self.endpoints: dict[str, VehicleEndpoint] = {}
         # Orchestrators (the CLI's EVENT lines) subscribe here: {"kind", "t", "vehicle"?, "text", ...}.
         self.on_event: Callable[[dict[str, Any]], None] | None = None
+        self._last_capture_announce = -1e18
         params = CommanderParams(
             com_of_loss_t=cfg.sitl.com_of_loss_t,
             hold_land_after_s=cfg.sitl.hold_land_after_s,
@@ -127,8 +131,22 @@ class SitlStack:
         now = self.time_s
         self._run_commanders(now)
         self._forward_world_events()
+        self._repeat_capture(now)
         for endpoint in self.endpoints.values():
             endpoint.emit(now)
+
+    def _repeat_capture(self, now: float) -> None:
+        """While latched, say so again once a second: a STATUSTEXT lost on a lossy link must not leave the
+        companion believing it is still approaching (the latch is a state, not only an event)."""
+        capture = self.world.capture_time_s
+        if capture is None:
+            return
+        if now - self._last_capture_announce >= CAPTURE_REPEAT_S:
+            if self._last_capture_announce > -1e9:
+                text = f"Docking captured t={capture:.3f} (latched)"
+                for endpoint in self.endpoints.values():
+                    endpoint.announce(text, M.MAV_SEVERITY_NOTICE)
+            self._last_capture_announce = now
 
     def _run_commanders(self, now: float) -> None:
         for name, endpoint in self.endpoints.items():
