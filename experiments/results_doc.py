@@ -303,7 +303,7 @@ All metrics come from SITL truth (`sitl/truth.npz` of each trial), never from th
 
 DEVIATIONS = """\
 Two settings differ from what the paper states or implies; both are in `configs/paper.toml` with the reason in
-the comment, and the ablation campaign above reruns the same seeds without them; a third concerns the sweep only:
+the comment, and the ablation campaign above reruns the same seeds without them; a third concerns the sweep only.
 
 1. **Target prediction follows a wind-drifting target** (`estimator.target_drift_window_s = 0.5`, not in the
    paper). The target drifts with the wind, so it accelerates (drag k (w - v)). The constant-velocity filter,
@@ -325,11 +325,12 @@ the comment, and the ablation campaign above reruns the same seeds without them;
    the same either way). Those cases use standoff_height x tan(half-angle). The ablation row "cone switch at
    0.25 m" shows the unscaled numbers: its violation is that alignment phase.
 
-What remains in the 10 deg cone is real: in the last ~15 cm before the latch a 10 deg cone leaves ~2.5 cm of
-lateral room, and the chaser's position estimate is about as noisy as its 2 cm measurements (Table I's position
-process noise 0.05 m^2/s makes the filter follow each sample). The ablation row with a smaller position process
-noise shows how much of it that explains; it is not adopted because it changes a Table I number and the
-estimator's outlier gating that the fault tests exercise.
+One setting the paper does not give was retuned: the time constant of the final glide down the docking axis
+(`planner.approach_time_constant`, 1.0 -> 1.4 s). At 1.0 s the chaser still descends at 0.21 m/s when its
+interface reaches eps_p = 0.21 m, so the latch (eps_v = 0.15 m/s) waits until ~0.15 m, and in those last
+centimetres a 10 deg cone leaves ~2.5 cm of lateral room, about the chaser's position-estimate noise (its 2 cm
+measurements; Table I's position process noise makes the filter follow each sample). At 1.4 s it arrives at
+0.21 m with 0.15 m/s and the latch closes on arrival. Ablation rows "glide 1.0 s": the same seeds before.
 """
 
 
