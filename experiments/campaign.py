@@ -15,7 +15,10 @@ paper's numbers for the same case (for the side-by-side table)::
     paper = { dock_time_s = 5.68, peak_cone_violation_deg = 0.0, energy = 1.24 }
 
 A trial is a pure function of (config, overrides, seed): the executor only decides where it runs, so a process
-pool and a Dask cluster give identical results.
+pool and a Dask cluster give identical results (tests/test_campaign.py checks it on a LocalCluster). On a real
+cluster (``--scheduler tcp://host:8786``) every worker needs this repository installed at the same path and the
+output folder on a shared filesystem: a trial writes its run folder where it runs, and the outputs (CSV, table,
+figures) are then read back from it.
 """
 
 from __future__ import annotations
