@@ -65,7 +65,8 @@ class Planner:
         self.axis = self.scp.axis
         self.cone_rad = math.radians(cfg.docking.cone_half_angle_deg)
         self._cone_latched = False
-        self._decay = np.exp(-self.dt * np.arange(self.N + 1) / cfg.planner.approach_time_constant)
+        self._knot_t = self.dt * np.arange(self.N + 1)
+        self._decay = np.exp(-self._knot_t / cfg.planner.approach_time_constant)
         # lateral distance at which the two hulls cannot touch, plus the activation margin of the distance rows
         self._clear_radius = (max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_c)
                               + max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_t)
@@ -134,11 +135,19 @@ class Planner:
         below the docking point. Because the law is time-invariant, replanning from the new height continues it.
         """
         T = self.cfg.planner.approach_time_constant
+        v_max = self.cfg.planner.approach_max_descent_mps
         _, along = self.geometry(x0[PS], pos[0])
-        height = max(along, 0.0) * self._decay  # (N+1,)
+        h0 = max(along, 0.0)
+        # Above h_c = v_max T the exponential would descend faster than v_max: descend at v_max down to h_c,
+        # then decay. Still time-invariant (replanning from any height continues the same law), and a slow
+        # final descent bounds what the vehicle's last setpoint does if the companion dies (COM_OF_LOSS_T).
+        h_c = v_max * T
+        t_lin = max(h0 - h_c, 0.0) / v_max
+        t = self._knot_t
+        height = np.where(t <= t_lin, h0 - v_max * t, min(h0, h_c) * np.exp(-(t - t_lin) / T))  # (N+1,)
         dock = pos + self.offset
         ref = dock - height[:, None] * self.axis
-        vel_ref = vel + (height / T)[:, None] * self.axis  # descending towards the target along +axis
+        vel_ref = vel + np.minimum(height / T, v_max)[:, None] * self.axis  # descending along +axis
         return ref, vel_ref
 
     def _detour(self, x0: np.ndarray, pos: np.ndarray) -> np.ndarray:

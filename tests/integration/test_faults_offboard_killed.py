@@ -1,6 +1,6 @@
 """dock-offboard SIGKILLed mid-approach (multi-process: dock-sitl + dock-target + dock-offboard on loopback).
 
-PX4's offboard-loss failsafe (PROTOCOL.md): no setpoint for COM_OF_LOSS_T (1.0 s) -> Hold. Measured from the
+PX4's offboard-loss failsafe (PROTOCOL.md): no setpoint for COM_OF_LOSS_T (0.5 s in configs/paper.toml) -> Hold. Measured from the
 SITL's own records: the last setpoint it received (truth log command list), the failsafe mode EVENT, and the
 chaser's altitude and contacts in the truth log. Runs at speed factor 2; every time here is SITL time.
 """
@@ -20,7 +20,7 @@ pytestmark = pytest.mark.integration
 
 SPEED = 2.0
 HOLD = "AUTO.LOITER"
-COM_OF_LOSS_T = 1.0
+COM_OF_LOSS_T = 0.5  # configs/paper.toml [sitl] com_of_loss_t
 
 
 def _failsafe_hold(line) -> bool:
@@ -58,11 +58,10 @@ def test_offboard_killed_mid_approach_vehicle_holds_within_1_2_s_sinks_under_0_3
     # The failsafe's own altitude loss: how far the vehicle sinks once Hold has taken over.
     hold_loss = z_hold - z_min
     assert hold_loss <= 0.3, f"altitude loss {hold_loss:.3f} m after the Hold took over"
-    # Between the kill and the Hold the vehicle flies its last setpoint, as PX4 does: it may keep the descent it
-    # was in (planned approach), but must not fall beyond that.
+    # Between the kill and the Hold the vehicle flies its last setpoint, as PX4 does; with COM_OF_LOSS_T 0.5 s
+    # (configs/paper.toml) the whole loss from the kill stays within the issue's 0.3 m.
     total_loss = z_kill - z_min
-    carried = max(0.0, -vz_kill) * delay
-    assert total_loss <= carried + 0.3, f"lost {total_loss:.3f} m, descent at the kill explains {carried:.3f} m"
+    assert total_loss <= 0.3, f"lost {total_loss:.3f} m since the kill (descending at {-vz_kill:.2f} m/s then)"
     assert truth.collisions == (), truth.collisions[:3]
     held = truth.t >= hold_t + 1.0
     assert float(np.abs(truth.chaser.vel[held]).max()) < 1.0, "the Hold did not settle"
