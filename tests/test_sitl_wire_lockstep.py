@@ -224,7 +224,9 @@ def test_hover_thrust_through_the_wire_holds_altitude_within_5_cm_over_5_s():
         c.setpoint(LEVEL_EAST, cfg.vehicle("chaser").hover_thrust)
         sim.advance(0.05)
         assert c.command(M.MAV_CMD_DO_SET_MODE, 129, 6).result == M.MAV_RESULT_ACCEPTED
-        sim.advance(0.5)  # let the hold-to-attitude hand-over settle
+        for _ in range(10):  # let the hold-to-attitude hand-over settle (streaming: COM_OF_LOSS_T may be short)
+            c.setpoint(LEVEL_EAST, cfg.vehicle("chaser").hover_thrust)
+            sim.advance(0.05)
         c.read()
         for _ in range(100):  # 5 s at 20 Hz
             c.setpoint(LEVEL_EAST, cfg.vehicle("chaser").hover_thrust)

@@ -8,7 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from sitl_udp_harness import M, Client, SetpointStreamer, consecutive_free_udp_ports, start_sitl
+from sitl_udp_harness import CONFIG, M, Client, SetpointStreamer, consecutive_free_udp_ports, start_sitl
+
+from sitl.config import load_sitl_config
 
 pytestmark = pytest.mark.integration
 
@@ -143,4 +145,5 @@ def test_offboard_needs_recent_setpoints_with_thrust_and_loss_falls_back_to_hold
     kinds, names, times, payload = truth["cmd_kind"], truth["cmd_vehicle"], truth["cmd_time"], truth["cmd_payload"]
     with_thrust = (kinds == "set_attitude_target") & (names == "chaser") & ((payload[:, 5].astype(int) & 64) == 0)
     t_sp = float(times[with_thrust & (times < t_fs)].max())
-    assert 1.0 <= t_fs - t_sp <= 1.0 + 0.2
+    com_of_loss_t = load_sitl_config(CONFIG).sitl.com_of_loss_t
+    assert com_of_loss_t <= t_fs - t_sp <= com_of_loss_t + 0.2
