@@ -113,24 +113,15 @@ class LockstepTrial:
         self.sitl = LockstepSitl(sitl_cfg, seed, run_dir=None if run_dir is None else run_dir / "sitl")
         clock = lambda: self.sitl.time_s  # noqa: E731 - every clock in a lockstep trial is simulation time
         cfg = self.cfg
-        self.chaser_link = VehicleLink(
-            "pipe:chaser",
-            cfg.link.source_system,
-            cfg.link.source_component,
-            cfg.vehicles.chaser.sysid,
-            signing_key=cfg.link.signing_key,
-            wall_clock=clock,
-            transport=PipeTransport(self.sitl.link("chaser")),
-        )
-        self.target_link = VehicleLink(
-            "pipe:target",
-            cfg.link.source_system,
-            cfg.link.source_component,
-            cfg.vehicles.target.sysid,
-            signing_key=cfg.link.signing_key,
-            wall_clock=clock,
-            transport=PipeTransport(self.sitl.link("target")),
-        )
+
+        def vehicle_link(name: str, sysid: int) -> VehicleLink:
+            return VehicleLink(
+                f"pipe:{name}", cfg.link.source_system, cfg.link.source_component, sysid,
+                signing_key=cfg.link.signing_key, wall_clock=clock, transport=PipeTransport(self.sitl.link(name)),
+            )
+
+        self.chaser_link = vehicle_link("chaser", cfg.vehicles.chaser.sysid)
+        self.target_link = vehicle_link("target", cfg.vehicles.target.sysid)
         self.channel = LatestSampleChannel(clock)
         self.target = TargetCompanion(self.target_link, TargetPublisher(cfg, "target", self.channel.put), clock=clock)
         validator = TargetStateValidator(cfg.world.frame, cfg.zenoh.max_sample_age_s, expected_vehicle="target")
