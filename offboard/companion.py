@@ -107,7 +107,6 @@ class ChaserCompanion:
         self._rates_requested = False
         self._captured = False
         self._hold_requested = False
-        self._interface_offset = np.asarray(cfg.docking.target_interface) - np.asarray(cfg.docking.chaser_interface)
         self.vehicle_time_s: float | None = None
         self.restarts_seen = 0  # vehicle clock resets (reboots) noticed
 
@@ -226,10 +225,11 @@ class ChaserCompanion:
         standoff = False
         if fresh and self.chaser_filter.initialised:
             p_ref, v_ref = self.target_filter.state()
-            rel = self.chaser_filter.position - (p_ref + self._interface_offset)
+            # The planner's own docking geometry (docking point, axis): one definition of "above the target".
+            lateral, along = self.planner.geometry(self.chaser_filter.position, p_ref)
             standoff = (
-                float(np.hypot(rel[0], rel[1])) <= self.cfg.mission.approach_lateral_m
-                and rel[2] > 0.0
+                lateral <= self.cfg.mission.approach_lateral_m
+                and along > 0.0
                 and float(np.linalg.norm(self.chaser_filter.velocity - v_ref)) <= self.cfg.mission.approach_speed_mps
             )
         return MissionInputs(
@@ -281,6 +281,7 @@ class ChaserCompanion:
             log.error("planner refused its input: %s", exc)
             return
         elapsed = time.perf_counter() - start
+        target_p, target_v = self.target_filter.state()
         self.stats.replan_s.append(elapsed)
         self.stats.plans += 1
         if plan.fallback.name != "NONE":
@@ -305,8 +306,8 @@ class ChaserCompanion:
             roll=roll,
             pitch=pitch,
             a_T=self._a_T,
-            target_p=self.target_filter.state()[0],
-            target_v=self.target_filter.state()[1],
+            target_p=target_p,
+            target_v=target_v,
             u0=plan.inputs[0],
             states_p=plan.states[:, :3],
         )
@@ -360,7 +361,7 @@ class ChaserCompanion:
             speed = float(np.linalg.norm(self.chaser_filter.velocity))
             if self.target_filter.initialised:
                 p_ref, _ = self.target_filter.state()
-                rel = float(np.linalg.norm(self.chaser_filter.position - (p_ref + self._interface_offset)))
+                rel = float(np.linalg.norm(self.chaser_filter.position - (p_ref + self.planner.offset)))
         return {
             "phase": self.mission.phase.value,
             "t": self.vehicle_time_s,

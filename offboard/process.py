@@ -9,6 +9,7 @@ import json
 import signal
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +67,29 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zenoh-mode", choices=("peer", "client"), default=None)
     parser.add_argument("--log-level", default="INFO")
     parser.add_argument("--health-file", type=Path, default=None, help="touched every second while the loop runs")
+
+
+@dataclass(frozen=True)
+class ProcessStart:
+    args: argparse.Namespace
+    stop: threading.Event
+    cfg: OffboardConfig
+    clock: Any  # offboard.sim_time_logging.VehicleClock: the main loop writes it, every log record reads it
+
+
+def start_process(parser: argparse.ArgumentParser, argv: list[str] | None) -> ProcessStart:
+    """The prologue every companion command shares: arguments, stop on SIGINT/SIGTERM, config (exit 2 with the
+    key on error), logging stamped with vehicle time."""
+    import logging
+
+    from offboard.sim_time_logging import VehicleClock, configure_logging
+
+    args = parser.parse_args(argv)
+    stop = install_stop_handlers()
+    cfg = load_config_from_args(args)
+    clock = VehicleClock()
+    configure_logging(clock, getattr(logging, args.log_level.upper(), logging.INFO))
+    return ProcessStart(args, stop, cfg, clock)
 
 
 def load_config_from_args(args: argparse.Namespace, overrides: dict[str, Any] | None = None) -> OffboardConfig:

@@ -2,7 +2,8 @@
 
 Each child runs in its own process group; its stdout lines (`TAG {json}`) are read by a thread into a queue,
 its stderr goes to a log file in the run folder. `stop_all` sends SIGTERM, waits, then SIGKILLs the group, and
-runs on every exit path (context manager + atexit), so no process is left behind however the caller ends.
+runs on every exit path (context manager + atexit); and each child is told to die with its supervisor
+(PR_SET_PDEATHSIG), so none is left behind even when the caller itself is SIGKILLed.
 """
 
 from __future__ import annotations
@@ -24,6 +25,17 @@ from pathlib import Path
 from typing import Any
 
 log = logging.getLogger(__name__)
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: ask Linux to SIGTERM it when the supervising process dies, even by SIGKILL
+    (PR_SET_PDEATHSIG), so a killed dock-demo or test run leaves no SITL or companion behind."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the context manager and atexit still stop the children
+        pass
 
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
@@ -114,6 +126,7 @@ class Supervisor:
             bufsize=1,
             env=full_env,
             start_new_session=True,  # own process group: a signal to us does not race the orderly stop
+            preexec_fn=_die_with_parent,
         )
         if stderr is not subprocess.DEVNULL:
             stderr.close()

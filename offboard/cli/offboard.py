@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 
-from offboard.process import HealthFile, add_common_arguments, emit, install_stop_handlers, load_config_from_args
+from offboard.process import HealthFile, add_common_arguments, emit, start_process
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,25 +20,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    stop = install_stop_handlers()
-    cfg = load_config_from_args(args)
+    started = start_process(build_parser(), argv)
+    args, cfg = started.args, started.cfg
 
     from offboard.chaser_app import run_chaser
-    from offboard.sim_time_logging import VehicleClock, configure_logging
 
-    clock = VehicleClock()
-    configure_logging(clock, getattr(logging, args.log_level.upper(), logging.INFO))
     summary = run_chaser(
         cfg,
         args.connection or cfg.link.connection,
-        stop,
+        started.stop,
         run_dir=args.run_dir,
         target_name=args.target_name,
         exit_after_capture_s=args.exit_after_capture,
         max_wall_s=args.max_wall,
-        vehicle_clock=clock,
+        vehicle_clock=started.clock,
         health=HealthFile(args.health_file),
     )
     emit("RESULT", summary)

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import logging
 
-from offboard.process import HealthFile, add_common_arguments, emit, install_stop_handlers, load_config_from_args
+from offboard.process import HealthFile, add_common_arguments, emit, start_process
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -19,19 +18,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    stop = install_stop_handlers()
-    cfg = load_config_from_args(args)
+    started = start_process(build_parser(), argv)
+    args, cfg = started.args, started.cfg
 
-    from offboard.sim_time_logging import VehicleClock, configure_logging
     from offboard.target_companion import run_target
 
-    clock = VehicleClock()
-    configure_logging(clock, getattr(logging, args.log_level.upper(), logging.INFO))
     emit("READY", {"name": args.name, "connection": args.connection, "zenoh_listen": cfg.zenoh.listen})
-    summary = run_target(cfg, args.connection, stop, name=args.name, target_system=args.sysid, vehicle_clock=clock,
-                         health=HealthFile(args.health_file))
+    summary = run_target(cfg, args.connection, started.stop, name=args.name, target_system=args.sysid,
+                         vehicle_clock=started.clock, health=HealthFile(args.health_file))
     emit("RESULT", summary)
     return 0
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from experiments.run_folder import Truth, read_truth
-from offboard.demo import DemoPorts, pick_ports, sitl_event
+from offboard.demo import DemoPorts, is_capture, pick_ports, sitl_event
 from offboard.supervisor import Line, Supervisor, console_command, free_port
 from sitl.fault_proxy import FaultProxy, Faults
 
@@ -132,6 +132,15 @@ def captured(lines: list[Line]) -> bool:
 
 def collisions(lines: list[Line]) -> list[dict]:
     return [l.payload for l in lines if _event(l, "collision")]
+
+
+def await_capture_and_stop(sup: Supervisor, timeout: float = 40.0) -> tuple[list[Line], dict | None]:
+    """Wait for the SITL's capture, let dock-offboard exit by itself (it does once it has heard the capture),
+    stop everything, and return the SITL's lines and the offboard RESULT."""
+    if sup.wait_for(is_capture, timeout=timeout) is not None:
+        sup.children["offboard"].popen.wait(timeout=10)
+    sup.stop_all()
+    return sup.children["sitl"].lines, result_line(sup)
 
 
 def stop_and_read_truth(sup: Supervisor, run_dir: Path, name: str = "sitl") -> Truth:

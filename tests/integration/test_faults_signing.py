@@ -12,8 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from fault_harness import PAPER, captured, collisions, result_line, stack_ports, start_all, start_sitl, write_config
-from offboard.demo import is_capture
+from fault_harness import PAPER, await_capture_and_stop, captured, collisions, stack_ports, start_all, start_sitl, write_config
 from offboard.supervisor import Supervisor
 from offboard.vehicle_link import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE, VehicleLink
 
@@ -94,12 +93,7 @@ def test_the_whole_stack_docks_with_signing_on(tmp_path):
         start_all(sup, config, tmp_path, ports, seed=1, speed_factor=2.0)
         ready = sup.wait_for(lambda l: l.process == "sitl" and l.tag == "READY", timeout=30)
         assert ready is not None and ready.payload["signed"] is True
-        got = sup.wait_for(is_capture, timeout=40)
-        if got is not None:
-            sup.children["offboard"].popen.wait(timeout=10)
-        sup.stop_all()
-        lines = sup.children["sitl"].lines
-        result = result_line(sup)
+        lines, result = await_capture_and_stop(sup)
     assert captured(lines) and collisions(lines) == []
     assert result is not None and result["phase"] == "captured"
     assert result["link"]["rx_bad_signature"] == 0 and result["link"]["rx_ok"] > 100

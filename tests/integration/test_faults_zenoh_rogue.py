@@ -14,9 +14,8 @@ import time
 
 import pytest
 
-from fault_harness import PAPER, captured, collisions, phase_is, result_line, stack_ports, start_all
+from fault_harness import PAPER, await_capture_and_stop, captured, collisions, phase_is, stack_ports, start_all
 from offboard.config import load_offboard_config
-from offboard.demo import is_capture
 from offboard.supervisor import Supervisor
 from offboard.zenoh_link import ZenohLink
 
@@ -74,12 +73,7 @@ def test_bad_and_replayed_zenoh_samples_are_rejected_and_counted_and_the_stack_s
                 time.sleep(1.0 / ROGUE_HZ)
         finally:
             rogue.close()
-        got = sup.wait_for(is_capture, timeout=40)
-        if got is not None:
-            sup.children["offboard"].popen.wait(timeout=10)
-        sup.stop_all()
-        lines = sup.children["sitl"].lines
-        result = result_line(sup)
+        lines, result = await_capture_and_stop(sup)
     assert captured(lines) and collisions(lines) == []
     assert result is not None
     c = result["target_samples"]
