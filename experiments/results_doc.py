@@ -316,8 +316,11 @@ the comment, and the ablation campaign above reruns the same seeds without them;
 2. **Obstacle clearance 0.65 m instead of Table I's 0.5 m** (`planner.clearance`). Table I's R_o + r_safe =
    0.4 + 0.1 m bounds the chaser's *centre*, but this airframe's rotor tips reach 0.235 m from it, so a pass at
    0.5 m with a rotor towards the sphere touches it (ablation row "clearance 0.5": collisions with the rotor
-   geoms). 0.65 m = R_o + the hull's bounding radius. Dock times stay the same; the wider detour costs control
-   effort (compare the hover-deviation energy of that row with the constant-velocity row above).
+   geoms). 0.65 m = R_o + the hull's bounding radius, and the planner adds `planner.obstacle_margin` = 0.10 m at
+   its knots for the chord between knots and the chaser's tracking and estimation error, which the plan cannot
+   see (with 0.02 m a chaser docking a target that drifts under the sphere rides the boundary with a rotor tip
+   1-2 cm from it: ablation row "margin 0.02"). The wider detour costs control effort (compare the
+   hover-deviation energy of the "clearance 0.5" row with the constant-velocity row above).
 3. **Cone sweep: the cone switch scaled to the cone** (`configs/campaigns/cone_sweep.toml`, 10 and 20 deg only).
    The cone switches on below `planner.cone_lateral_threshold` = 0.25 m of lateral offset; at the 0.6 m standoff
    height that is 22.6 deg off the axis, so for narrower cones the metric's window would open while the chaser is

@@ -118,7 +118,7 @@ class PlannerConfig(_Strict):
     cone_knots: int = Field(default=25, ge=1, le=200)  # final knots carrying the cone (<= horizon)
     approach_time_constant: float = Field(default=1.0, gt=0)  # descent along the axis decays with this, s
     approach_max_descent_mps: float = Field(default=1.0e3, gt=0)  # ... but never faster than this, m/s
-    obstacle_margin: float = Field(default=0.02, ge=0)  # covers the chord between knots cutting the sphere, m
+    obstacle_margin: float = Field(default=0.10, ge=0)  # chord between knots + tracking/estimation error, m
     alpha_min: float = Field(default=0.03, ge=0)  # minimum chaser-target signed distance, m
     collision_activation_margin: float = Field(default=0.3, gt=0)  # bounding-sphere gap that adds a row, m
     # SCvx trust region on the inputs, in units of each input's range (tilt limit, thrust range).

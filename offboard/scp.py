@@ -139,7 +139,7 @@ class ScpProblem:
         self.dt = dt = pc.dt
         self.obstacles = np.array([o.center for o in cfg.world.obstacles], float).reshape(-1, 3)
         # planner.clearance is R_o + r_safe of the paper; never less than an obstacle's own radius. The margin
-        # keeps the straight chord between two knots outside the clearance sphere too (sagitta at ~2.5 m/s).
+        # keeps the chord between two knots and the chaser's tracking/estimation error outside it (paper.toml).
         self.obstacle_clearance = np.array([max(pc.clearance, o.radius) + pc.obstacle_margin
                                             for o in cfg.world.obstacles], float)
         n_obs = self.obstacles.shape[0]
