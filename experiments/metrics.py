@@ -9,6 +9,11 @@ end of the truth log when it never docked):
   angle(-a, r); the violation is max(0, approach angle - cone half angle), maxed over the samples where the
   cone is active. The cone is active from the first sample of the manoeuvre whose lateral distance
   |r - (r.a) a| is under ``planner.cone_lateral_threshold`` until capture (latched, as the planner latches it).
+  Where the offboard log shows the planner holding its cone off on purpose, the window follows it: it does not
+  open while the latest plan reports the docking corridor blocked by an obstacle (the chaser holds the standoff
+  beside it, not approaching), and a go-around (a plan without the cone after one with it) restarts it at the
+  first such sample after the last release. ``cone_releases`` counts the go-arounds. Without either the window
+  is the paper's.
 - control energy, both forms, with u = (roll_cmd rad, pitch_cmd rad, a_cmd m/s^2) decoded from the
   SET_ATTITUDE_TARGET frames the SITL received (a_cmd = normalised thrust * max_thrust_per_mass), each held until
   the next (zero-order hold, as the SITL flies them) and integrated over the time the chaser is in OFFBOARD
@@ -69,6 +74,7 @@ class TrialMetrics:
     dock_time_s: float | None
     cone_active_from_s: float | None
     peak_cone_violation_deg: float
+    cone_releases: int               # go-arounds: the planner released its latched cone before capture
     energy: float                    # paper's E = sum ||u||^2 dt
     energy_hover_deviation: float    # sum ||u - (0, 0, g)||^2 dt
     min_obstacle_distance_m: float | None    # chaser centre to obstacle centre
@@ -183,6 +189,29 @@ def _pct(values: np.ndarray, q: float) -> float | None:
     return float(np.percentile(values, q)) if len(values) else None
 
 
+def corridor_blocked_mask(plans: tuple[PlanRecord, ...], t: np.ndarray) -> np.ndarray:
+    """True at the samples whose latest plan (by plan time) reported the docking corridor blocked."""
+    if not plans:
+        return np.zeros(t.shape, bool)
+    times = np.array([p.t for p in plans], float)
+    blocked = np.array([p.corridor_blocked for p in plans], bool)
+    k = np.searchsorted(times, t, side="right") - 1
+    return np.where(k >= 0, blocked[np.clip(k, 0, None)], False)
+
+
+def cone_releases(plans: tuple[PlanRecord, ...], until_s: float) -> list[float]:
+    """Times (up to ``until_s``) of the plans where the planner's latched cone was released (a go-around)."""
+    out: list[float] = []
+    prev = False
+    for rec in plans:
+        if rec.t > until_s:
+            break
+        if prev and not rec.cone_active:
+            out.append(rec.t)
+        prev = rec.cone_active
+    return out
+
+
 def planner_metrics(plans: tuple[PlanRecord, ...]) -> PlannerMetrics:
     solve = 1e3 * np.array([s for p in plans for s in p.solve_times_s], dtype=float)
     replan = 1e3 * np.array([p.replan_s for p in plans if math.isfinite(p.replan_s)], dtype=float)
@@ -242,7 +271,12 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
         raise ValueError(f"{run.path}: the truth log has no finite samples up to t = {end:.3f} s")
 
     angle, lateral = approach_geometry(truth.dock_dp, cfg.docking.axis)
-    candidates = np.flatnonzero(window & (lateral < cfg.planner.cone_lateral_threshold))
+    plans = run.offboard.plans if run.offboard is not None else ()
+    releases = cone_releases(plans, end)
+    opens = window & (lateral < cfg.planner.cone_lateral_threshold) & ~corridor_blocked_mask(plans, t)
+    if releases:
+        opens &= t >= releases[-1]
+    candidates = np.flatnonzero(opens)
     cone_from: float | None = None
     violation = 0.0
     if len(candidates):
@@ -283,6 +317,7 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
         dock_time_s=(capture - offboard_start) if capture is not None and offboard_start is not None else None,
         cone_active_from_s=cone_from,
         peak_cone_violation_deg=violation,
+        cone_releases=len(releases),
         energy=energy,
         energy_hover_deviation=energy_dev,
         min_obstacle_distance_m=min_dist,

@@ -283,8 +283,9 @@ All metrics come from SITL truth (`sitl/truth.npz` of each trial), never from th
   target interface and a the docking axis, the approach angle is angle(-a, r); the violation is
   max(0, approach angle - cone half-angle), maxed over the samples from the first one whose lateral distance is
   under `planner.cone_lateral_threshold` (0.25 m, scaled to the cone for 10 and 20 deg, see Deviations; the
-  paper's "activated when the relative lateral distance falls below a threshold") until capture. "mean / max"
-  are over the trials.
+  paper's "activated when the relative lateral distance falls below a threshold") until capture; samples
+  while the planner reports its docking corridor blocked do not open it, and a planner go-around restarts it
+  (see the end of Deviations; neither happens in the paper's scenarios). "mean / max" are over the trials.
 - **Control energy**, two forms, both over the time the chaser is in OFFBOARD until capture, with
   u = (roll_cmd rad, pitch_cmd rad, a_cmd m/s^2) decoded from the SET_ATTITUDE_TARGET frames the SITL received,
   each held until the next:
@@ -334,6 +335,14 @@ interface reaches eps_p = 0.21 m, so the latch (eps_v = 0.15 m/s) waits until ~0
 centimetres a 10 deg cone leaves ~2.5 cm of lateral room, about the chaser's position-estimate noise (its 2 cm
 measurements; Table I's position process noise makes the filter follow each sample). At 1.4 s it arrives at
 0.21 m with 0.15 m/s and the latch closes on arrival. Ablation rows "glide 1.0 s": the same seeds before.
+
+One behaviour the paper does not have was added, for a case it does not run (scenario "target passing under the
+obstacle"): the planner does not start the final descent, and releases a latched cone, while an obstacle is
+within its clearance + `planner.corridor_margin` of the segment from a predicted docking point up to its standoff
+point (`planner.corridor_check`). Without it the descent beside the sphere trades the cone and the chaser-target
+distance against the obstacle (ablation rows "no corridor check"). It changes nothing in the paper's scenarios,
+whose target is 2 m from the sphere. The cone-violation window follows the planner there: it stays shut while
+the planner reports the corridor blocked (the chaser is holding beside the standoff, not approaching).
 """
 
 

@@ -128,6 +128,8 @@ class PlanRecord:
     replan_s: float              # wall time of the whole replan
     cone_slack: float
     states_p: np.ndarray         # (H+1, 3) planned chaser positions, world ENU
+    cone_active: bool = False    # the planner's cone switch (latched) in this plan
+    corridor_blocked: bool = False  # an obstacle in the docking corridor held the approach at the standoff
 
 
 @dataclass(frozen=True)
@@ -215,6 +217,8 @@ def _plan(rec: dict[str, Any]) -> PlanRecord:
         replan_s=num("replan_s"),
         cone_slack=num("cone_slack"),
         states_p=_readonly(states),
+        cone_active=rec.get("cone_active") is True,
+        corridor_blocked=rec.get("corridor_blocked") is True,
     )
 
 

@@ -298,6 +298,8 @@ class ChaserCompanion:
             iterations=plan.iterations,
             nu=plan.virtual_control_norm,
             cone_slack=plan.cone_slack,
+            cone_active=plan.cone_active,
+            corridor_blocked=plan.corridor_blocked,
             solve_s=list(plan.solve_times_s),
             replan_s=elapsed,
             p=estimate.p,

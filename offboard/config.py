@@ -115,6 +115,8 @@ class PlannerConfig(_Strict):
     standoff_height: float = Field(default=0.6, gt=0)  # standoff point above the docking point along -axis, m
     cone_lateral_threshold: float = Field(default=0.25, gt=0)  # lateral distance that activates the cone, m
     cone_activation_margin_deg: float = Field(default=3.0, ge=0)  # activate only this far inside the cone
+    corridor_check: bool = True  # hold the standoff while an obstacle is in the docking corridor
+    corridor_margin: float = Field(default=0.10, ge=0)  # docking corridor's extra distance from obstacles, m
     cone_knots: int = Field(default=25, ge=1, le=200)  # final knots carrying the cone (<= horizon)
     approach_time_constant: float = Field(default=1.0, gt=0)  # descent along the axis decays with this, s
     approach_max_descent_mps: float = Field(default=1.0e3, gt=0)  # ... but never faster than this, m/s

@@ -88,6 +88,7 @@ class Plan:
     solve_times_s: tuple[float, ...]
     fallback: FallbackKind
     cone_active: bool = False
+    corridor_blocked: bool = False  # APPROACH held at the standoff: an obstacle is in the docking corridor
 
     def command_at(self, t: float) -> tuple[float, float, float]:
         """(roll_cmd, pitch_cmd, a_cmd) held over [t0 + k dt, t0 + (k+1) dt); clamped to the plan's ends."""

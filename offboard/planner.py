@@ -10,6 +10,11 @@ Phases and the cone switch (the paper's standoff -> approach structure):
     ``approach_time_constant``) with the cone SOC on the last ``cone_knots`` knots. The switch latches
     (hysteresis) until the lateral distance exceeds twice the threshold or the chaser drops below the docking
     point; ``Plan.cone_active`` reports it.
+  * The cone never switches on, and a latched one is released (a go-around to the standoff point), while the
+    docking corridor is blocked: the segment from a predicted docking point up to its standoff point passes within
+    an obstacle's clearance (plus ``corridor_margin``) at any knot of the horizon. Descending there would put the
+    cone, the obstacle and the target in conflict, and the soft rows would then trade the cone and the
+    chaser-target distance against the obstacle. ``Plan.corridor_blocked`` reports it.
   * A chaser below half the standoff height is first sent around the target (``_detour``): out to a radius where
     the hulls cannot touch, then up beside it.
 
@@ -65,6 +70,9 @@ class Planner:
         self.axis = self.scp.axis
         self.cone_rad = math.radians(cfg.docking.cone_half_angle_deg)
         self._cone_latched = False
+        self._corridor_blocked = False
+        # the distance the docking corridor's axis segment must keep from each obstacle centre
+        self._corridor_clearance = self.scp.obstacle_clearance + cfg.planner.corridor_margin
         self._knot_t = self.dt * np.arange(self.N + 1)
         self._decay = np.exp(-self._knot_t / cfg.planner.approach_time_constant)
         # lateral distance at which the two hulls cannot touch, plus the activation margin of the distance rows
@@ -99,8 +107,38 @@ class Planner:
         lateral = float(np.linalg.norm(e + along * self.axis))
         return lateral, along
 
+    def corridor_blocked(self, pos: np.ndarray) -> int | None:
+        """Index of the first obstacle within the docking corridor of any predicted target position (rows of
+        ``pos``), else None (always None with ``planner.corridor_check`` off). The corridor of a knot is the segment from its docking point up the docking axis to its
+        standoff point; an obstacle blocks it when its centre is nearer than its clearance + ``corridor_margin``."""
+        obs = self.scp.obstacles
+        if obs.shape[0] == 0 or not self.cfg.planner.corridor_check:
+            return None
+        h = self.cfg.planner.standoff_height
+        a = np.asarray(pos, float) + self.offset           # (K, 3) docking points
+        seg = -h * self.axis                               # docking point -> standoff point
+        rel = obs[None, :, :] - a[:, None, :]              # (K, n_obs, 3)
+        s = np.clip(rel @ seg / (h * h), 0.0, 1.0)         # closest point's fraction along each segment
+        d = np.linalg.norm(rel - s[..., None] * seg, axis=2)
+        hit = np.flatnonzero(np.any(d < self._corridor_clearance[None, :], axis=0))
+        return int(hit[0]) if len(hit) else None
+
+    def _note_corridor(self, blocking: int | None) -> bool:
+        blocked = blocking is not None
+        if blocked != self._corridor_blocked:
+            if blocked:
+                log.info("docking corridor blocked by obstacle %d: holding the standoff", blocking)
+            else:
+                log.info("docking corridor clear")
+        self._corridor_blocked = blocked
+        return blocked
+
     def _cone_switch(self, x0: np.ndarray, pos: np.ndarray, phase: Phase) -> bool:
         if phase is not Phase.APPROACH:
+            self._cone_latched = False
+            self._corridor_blocked = False
+            return False
+        if self._note_corridor(self.corridor_blocked(pos)):
             self._cone_latched = False
             return False
         pc = self.cfg.planner
@@ -238,7 +276,8 @@ class Planner:
             plan = Plan(t0=target.t0, dt=self.dt, inputs=_frozen(inputs), states=_frozen(res.states), phase=phase,
                         status=res.status, iterations=res.iterations,
                         virtual_control_norm=res.virtual_control_norm, cone_slack=res.cone_slack,
-                        solve_times_s=times, fallback=FallbackKind.NONE, cone_active=ref.cone_active)
+                        solve_times_s=times, fallback=FallbackKind.NONE, cone_active=ref.cone_active,
+                        corridor_blocked=self._corridor_blocked)
             self._last_good = plan
             return plan
         return self._fallback(x0, target.t0, phase, res, times, ref.cone_active)
@@ -258,4 +297,5 @@ class Planner:
                     self.fallback_count)
         return Plan(t0=t0, dt=self.dt, inputs=_frozen(inputs), states=_frozen(self.model.rollout(x0, inputs)),
                     phase=phase, status=res.status, iterations=res.iterations, virtual_control_norm=0.0,
-                    cone_slack=0.0, solve_times_s=times, fallback=kind, cone_active=cone)
+                    cone_slack=0.0, solve_times_s=times, fallback=kind, cone_active=cone,
+                    corridor_blocked=self._corridor_blocked)

@@ -119,6 +119,48 @@ def test_cone_violation_is_the_excess_angle_over_the_half_angle_only_while_the_c
     assert m.outcome == Outcome.TIMEOUT.value and not m.docked and m.dock_time_s is None
 
 
+def _cone_run(n: int = 300):
+    """Lateral 0.2 m at 45 deg (active, 15 deg violation) for t < 1.5 s, then inside the cone."""
+    t = np.arange(n) * 0.01
+    target = np.tile([0.0, 0.0, 1.0], (n, 1))
+    ci, ti = np.asarray(CFG.docking.chaser_interface), np.asarray(CFG.docking.target_interface)
+    dp = np.zeros((n, 3))
+    dp[:150] = [0.2, 0.0, 0.2]
+    dp[150:] = [0.02, 0.0, 0.2]
+    return SyntheticRun(t, target + ti + dp - ci, target, modes=[(0.0, "chaser", "OFFBOARD")])
+
+
+def _plan(t: float, cone: bool) -> dict:
+    return {"t": t, "phase": "approach", "status": "Solved", "fallback": "NONE", "iterations": 1,
+            "solve_s": [0.001], "replan_s": 0.002, "cone_slack": 0.0, "cone_active": cone, "states_p": [[0, 0, 0]]}
+
+
+_VIOLATION = 45.0 - CFG.docking.cone_half_angle_deg
+
+
+@pytest.mark.parametrize(
+    ("plans", "releases", "opens_s", "violation"),
+    [
+        # no release: the paper's window, from the first sample under the lateral threshold
+        pytest.param([_plan(0.1 * k, k >= 2) for k in range(30)], 0, 0.0, _VIOLATION, id="paper-window"),
+        # latched at 0.2 s, released at 1.6 s (a go-around), latched again at 2.0 s: restarts at the release
+        pytest.param([_plan(0.1 * k, 0.2 <= 0.1 * k < 1.6 or 0.1 * k >= 2.0) for k in range(30)], 1, 1.6, 0.0,
+                     id="go-around-restarts"),
+        # corridor blocked until 1.7 s: the chaser was holding beside the standoff, the window stays shut
+        pytest.param([dict(_plan(0.1 * k, k >= 17), corridor_blocked=k < 17) for k in range(30)], 0, 1.7, 0.0,
+                     id="corridor-blocked-shut"),
+    ],
+)
+def test_the_cone_window_follows_the_planners_go_arounds_and_corridor_holds(tmp_path, plans, releases, opens_s,
+                                                                           violation):
+    run = _cone_run()
+    run.plans = plans
+    m = compute_metrics(load_run_folder(run.write(tmp_path)), CFG)
+    assert m.cone_releases == releases
+    assert m.cone_active_from_s == pytest.approx(opens_s)
+    assert m.peak_cone_violation_deg == pytest.approx(violation, abs=1e-9)
+
+
 def test_cone_is_measured_only_after_offboard_entry(tmp_path):
     run = straight_descent()
     ci, ti = np.asarray(CFG.docking.chaser_interface), np.asarray(CFG.docking.target_interface)
