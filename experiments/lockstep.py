@@ -124,7 +124,7 @@ class LockstepTrial:
         self.target_link = vehicle_link("target", cfg.vehicles.target.sysid)
         self.channel = LatestSampleChannel(clock)
         self.target = TargetCompanion(self.target_link, TargetPublisher(cfg, "target", self.channel.put), clock=clock)
-        validator = TargetStateValidator(cfg.world.frame, cfg.zenoh.max_sample_age_s, expected_vehicle="target")
+        validator = TargetStateValidator.for_config(cfg, "target")
         feed = TargetFeed(self.channel, validator, cfg.zenoh.max_sample_age_s)
         self.run_log = RunLog(None if run_dir is None else run_dir / "offboard" / "offboard.jsonl")
         self.companion = ChaserCompanion(cfg, self.chaser_link, feed, Planner(cfg), self.run_log, wall_clock=clock)

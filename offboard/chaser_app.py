@@ -47,8 +47,8 @@ def run_chaser(
     summary: dict[str, object] = {}
     try:
         zenoh.open()
-        source = zenoh.latest_subscriber(f"{cfg.zenoh.key_prefix}/{target_name}/state")
-        feed = TargetFeed(source, TargetStateValidator(cfg.world.frame, cfg.zenoh.max_sample_age_s, expected_vehicle=target_name), cfg.zenoh.max_sample_age_s)
+        source = zenoh.latest_subscriber(zenoh.state_key(target_name))
+        feed = TargetFeed(source, TargetStateValidator.for_config(cfg, target_name), cfg.zenoh.max_sample_age_s)
         companion = ChaserCompanion(cfg, link, feed, planner, run_log, vehicle_clock=vehicle_clock)
         start = time.monotonic()
         last_progress = -1.0

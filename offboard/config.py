@@ -165,6 +165,8 @@ class ZenohConfig(_Strict):
     key_prefix: str = Field(min_length=1)
     publish_rate_hz: float = Field(gt=0, le=1000)
     max_sample_age_s: float = Field(gt=0)
+    # With a key, state samples are sealed with HMAC-SHA256 and unsealed ones dropped (offboard/sample_auth.py).
+    auth_key: str | None = Field(default=None, min_length=8)
 
 
 class MissionConfig(_Strict):

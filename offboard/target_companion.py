@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from offboard.config import OffboardConfig
-from offboard.target_state import SCHEMA_VERSION, TargetState, encode, new_epoch
+from offboard.target_state import SCHEMA_VERSION, TargetState, encode, new_epoch, sealer
 from offboard.vehicle_link import Attitude, LocalPosition, VehicleLink
 from offboard.zenoh_link import ZenohLink
 
@@ -29,6 +29,7 @@ class TargetPublisher:
         self.cfg = cfg
         self.name = name
         self._publish = publish
+        self._seal = sealer(cfg, name)  # HMAC seal when zenoh.auth_key is set, else the bare payload
         self._period = 1.0 / cfg.zenoh.publish_rate_hz
         self._last_t = -np.inf
         self._quaternion = np.array([1.0, 0.0, 0.0, 0.0])
@@ -59,7 +60,7 @@ class TargetPublisher:
                 quaternion=self._quaternion,
                 epoch=self.epoch,
             )
-            self._publish(encode(state))
+            self._publish(self._seal(encode(state)))
 
 
 class TargetCompanion:
@@ -103,9 +104,8 @@ def run_target(
     zenoh = ZenohLink(cfg.zenoh)
     try:
         zenoh.open()
-        prefix = f"{cfg.zenoh.key_prefix}/{name}"
-        zenoh.declare_liveliness(f"{prefix}/alive")
-        publisher = TargetPublisher(cfg, name, zenoh.publisher(f"{prefix}/state"))
+        zenoh.declare_liveliness(zenoh.alive_key(name))
+        publisher = TargetPublisher(cfg, name, zenoh.publisher(zenoh.state_key(name)))
         companion = TargetCompanion(link, publisher)
         while not stop.is_set():
             companion.step()

@@ -12,6 +12,9 @@ Position/velocity are world ENU (the frame named in ``frame``), the quaternion i
 start. Sequence numbers are monotonic within an epoch; a publisher that restarts starts again at seq 0 with a
 new epoch, which the receiver accepts only if its samples are newer in vehicle time than the last accepted one
 (so a restarted target companion is picked up, but a replay of an old epoch is not).
+
+With ``zenoh.auth_key`` configured the JSON travels inside an HMAC seal (offboard/sample_auth.py) and the
+receiver drops anything without a valid one as ``unauthenticated`` before parsing it.
 """
 
 from __future__ import annotations
@@ -24,7 +27,9 @@ from typing import Literal
 
 import numpy as np
 
+from offboard.config import OffboardConfig
 from offboard.frames import UNIT_QUATERNION_TOLERANCE
+from offboard.sample_auth import SampleAuthError, auth_secret, seal, unseal
 
 SCHEMA_VERSION = 1
 MAX_PAYLOAD_BYTES = 4096
@@ -36,7 +41,7 @@ _MAX_INT = 2**63 - 1
 
 DropReason = Literal[
     "malformed", "wrong_schema", "wrong_frame", "wrong_vehicle", "non_finite", "out_of_order", "replayed",
-    "stale", "future",
+    "stale", "future", "unauthenticated",
 ]
 
 
@@ -46,6 +51,11 @@ class TargetStateError(ValueError):
     def __init__(self, reason: DropReason, message: str) -> None:
         super().__init__(f"{reason}: {message}")
         self.reason: DropReason = reason
+
+
+def state_key_expr(prefix: str, vehicle: str) -> str:
+    """The Zenoh key expression a vehicle's state is published on."""
+    return f"{prefix}/{vehicle}/state"
 
 
 def new_epoch() -> int:
@@ -139,6 +149,15 @@ def encode(state: TargetState) -> bytes:
     return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
 
 
+def sealer(cfg: OffboardConfig, vehicle: str):  # noqa: ANN201 - Callable[[bytes], bytes]
+    """The publisher's side of ``zenoh.auth_key``: seal payloads for this vehicle's key, or pass them through."""
+    z = cfg.zenoh
+    if z.auth_key is None:
+        return lambda payload: payload
+    secret, key = auth_secret(z.auth_key), state_key_expr(z.key_prefix, vehicle)
+    return lambda payload: seal(payload, secret, key)
+
+
 def decode(payload: bytes) -> TargetState:
     """Parse and check one payload; raises TargetStateError (with its drop reason) on anything bad."""
     if not isinstance(payload, (bytes, bytearray, memoryview)):
@@ -194,6 +213,7 @@ class DropCounters:
     replayed: int = 0
     stale: int = 0
     future: int = 0
+    unauthenticated: int = 0
 
     @property
     def dropped(self) -> int:
@@ -217,11 +237,21 @@ class TargetStateValidator:
     max_age_s: float
     expected_vehicle: str | None = None
     max_future_s: float | None = None  # default: max_age_s
+    auth_secret: bytes | None = None  # with a secret, payloads must carry a valid seal for ``key_expr``
+    key_expr: str = ""
     counters: DropCounters = field(default_factory=DropCounters)
     last_reason: DropReason | None = field(default=None, init=False)
     _last_epoch: int | None = field(default=None, init=False, repr=False)
     _last_seq: int = field(default=-1, init=False, repr=False)
     _last_time: float = field(default=-math.inf, init=False, repr=False)
+
+    @classmethod
+    def for_config(cls, cfg: OffboardConfig, vehicle: str) -> "TargetStateValidator":
+        """The receiver's validator for ``vehicle``'s samples under this config (frame, age, auth key)."""
+        z = cfg.zenoh
+        return cls(cfg.world.frame, z.max_sample_age_s, expected_vehicle=vehicle,
+                   auth_secret=None if z.auth_key is None else auth_secret(z.auth_key),
+                   key_expr=state_key_expr(z.key_prefix, vehicle))
 
     def reset(self) -> None:
         """Forget the sequence history (e.g. when the publisher's liveliness token went away); keeps counters."""
@@ -267,6 +297,12 @@ class TargetStateValidator:
 
     def accept_payload(self, payload: bytes, now_vehicle_s: float) -> TargetState | None:
         """Decode and validate one payload; the state if it is usable, else None (and the drop is counted)."""
+        if self.auth_secret is not None:
+            try:
+                payload = unseal(payload, self.auth_secret, self.key_expr)
+            except (SampleAuthError, TypeError):
+                self._drop("unauthenticated")
+                return None
         try:
             state = decode(payload)
         except TargetStateError as exc:

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import zenoh
 
+from offboard.target_state import state_key_expr
+
 log = logging.getLogger(__name__)
 
 DEFAULT_PEER_LISTEN = "tcp/127.0.0.1:0"
@@ -212,7 +214,7 @@ class ZenohLink:
 
     # ---- key expressions ------------------------------------------------------------------------------------
     def state_key(self, vehicle: str) -> str:
-        return f"{self.cfg.key_prefix}/{vehicle}/state"  # type: ignore[attr-defined]
+        return state_key_expr(self.cfg.key_prefix, vehicle)  # type: ignore[attr-defined]
 
     def alive_key(self, vehicle: str) -> str:
         return f"{self.cfg.key_prefix}/{vehicle}/alive"  # type: ignore[attr-defined]
