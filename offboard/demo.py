@@ -80,48 +80,53 @@ class DemoResult:
         return self.capture_time_s - self.offboard_start_s
 
 
+# ---- the command lines (one definition; the fault tests start the same processes with other ports) ----------
+def sitl_argv(config: Path, seed: int, speed_factor: float, run_dir: Path, ports: DemoPorts,
+              extra: tuple[str, ...] = ()) -> list[str]:
+    """dock-sitl on ephemeral local ports, sending the vehicles' offboard links to the companions' ports."""
+    return console_command("dock-sitl") + [
+        "--config", str(config),
+        "--seed", str(seed),
+        "--speed-factor", str(speed_factor),
+        "--run-dir", str(run_dir),
+        "--offboard-bind-base-port", "0",
+        "--offboard-remote-base-port", str(ports.offboard_remote_base),
+        "--gcs-bind-base-port", "0",
+        "--gcs-remote-port", str(ports.gcs_remote),
+        *extra,
+    ]
+
+
+def target_argv(config: Path, ports: DemoPorts) -> list[str]:
+    return console_command("dock-target") + [
+        "--config", str(config), "--connection", ports.target_connection, "--zenoh-listen", ports.zenoh_endpoint,
+    ]
+
+
+def offboard_argv(config: Path, connection: str, zenoh_endpoint: str, run_dir: Path,
+                  exit_after_capture_s: float | None = 1.0) -> list[str]:
+    argv = console_command("dock-offboard") + [
+        "--config", str(config), "--connection", connection, "--zenoh-connect", zenoh_endpoint,
+        "--run-dir", str(run_dir),
+    ]
+    return argv if exit_after_capture_s is None else argv + ["--exit-after-capture", str(exit_after_capture_s)]
+
+
 def start_stack(sup: Supervisor, opts: DemoOptions, ports: DemoPorts) -> None:
     """Start the three processes (the SITL first; the companions wait for its heartbeats without blocking)."""
-    common = ["--config", str(opts.config)]
-    sup.start(
-        "sitl",
-        console_command("dock-sitl")
-        + common
-        + [
-            "--seed", str(opts.seed),
-            "--speed-factor", str(opts.speed_factor),
-            "--run-dir", str(opts.run_dir / "sitl"),
-            "--offboard-bind-base-port", "0",
-            "--offboard-remote-base-port", str(ports.offboard_remote_base),
-            "--gcs-bind-base-port", "0",
-            "--gcs-remote-port", str(ports.gcs_remote),
-            *opts.extra_sitl_args,
-        ],
-    )
+    sup.start("sitl", sitl_argv(opts.config, opts.seed, opts.speed_factor, opts.run_dir / "sitl", ports,
+                                opts.extra_sitl_args))
     start_target(sup, opts, ports)
     start_offboard(sup, opts, ports)
 
 
 def start_target(sup: Supervisor, opts: DemoOptions, ports: DemoPorts, name: str = "target") -> None:
-    sup.start(
-        name,
-        console_command("dock-target")
-        + ["--config", str(opts.config), "--connection", ports.target_connection, "--zenoh-listen", ports.zenoh_endpoint],
-    )
+    sup.start(name, target_argv(opts.config, ports))
 
 
 def start_offboard(sup: Supervisor, opts: DemoOptions, ports: DemoPorts) -> None:
-    sup.start(
-        "offboard",
-        console_command("dock-offboard")
-        + [
-            "--config", str(opts.config),
-            "--connection", ports.chaser_connection,
-            "--zenoh-connect", ports.zenoh_endpoint,
-            "--run-dir", str(opts.run_dir / "offboard"),
-            "--exit-after-capture", "1.0",
-        ],
-    )
+    sup.start("offboard", offboard_argv(opts.config, ports.chaser_connection, ports.zenoh_endpoint,
+                                        opts.run_dir / "offboard"))
 
 
 def sitl_event(line: Line, kind: str) -> bool:

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from experiments.run_folder import Truth, read_truth
-from offboard.demo import DemoPorts, is_capture, pick_ports, sitl_event
-from offboard.supervisor import Line, Supervisor, console_command, free_port
+from offboard.demo import DemoPorts, is_capture, offboard_argv, pick_ports, sitl_argv, sitl_event, target_argv
+from offboard.supervisor import Line, Supervisor, free_port
 from sitl.fault_proxy import FaultProxy, Faults
 
 REPO = Path(__file__).resolve().parents[2]
@@ -38,45 +38,18 @@ def stack_ports(behind_proxy: bool = False) -> StackPorts:
 
 def start_sitl(sup: Supervisor, config: Path, run_dir: Path, ports: StackPorts, seed: int, speed_factor: float,
                extra: tuple[str, ...] = (), name: str = "sitl") -> None:
-    sup.start(
-        name,
-        console_command("dock-sitl")
-        + [
-            "--config", str(config),
-            "--seed", str(seed),
-            "--speed-factor", str(speed_factor),
-            "--run-dir", str(run_dir / name),
-            "--offboard-bind-base-port", "0",
-            "--offboard-remote-base-port", str(ports.demo.offboard_remote_base),
-            "--gcs-bind-base-port", "0",
-            "--gcs-remote-port", str(ports.demo.gcs_remote),
-            *extra,
-        ],
-        env=CHILD_ENV,
-    )
+    sup.start(name, sitl_argv(config, seed, speed_factor, run_dir / name, ports.demo, extra), env=CHILD_ENV)
 
 
 def start_target(sup: Supervisor, config: Path, ports: StackPorts, name: str = "target") -> None:
-    sup.start(
-        name,
-        console_command("dock-target")
-        + ["--config", str(config), "--connection", ports.demo.target_connection,
-           "--zenoh-listen", ports.demo.zenoh_endpoint],
-        env=CHILD_ENV,
-    )
+    sup.start(name, target_argv(config, ports.demo), env=CHILD_ENV)
 
 
 def start_offboard(sup: Supervisor, config: Path, run_dir: Path, ports: StackPorts, name: str = "offboard",
                    exit_after_capture_s: float | None = 1.0) -> None:
-    argv = console_command("dock-offboard") + [
-        "--config", str(config),
-        "--connection", ports.chaser_connection,
-        "--zenoh-connect", ports.demo.zenoh_endpoint,
-        "--run-dir", str(run_dir / name),
-    ]
-    if exit_after_capture_s is not None:
-        argv += ["--exit-after-capture", str(exit_after_capture_s)]
-    sup.start(name, argv, env=CHILD_ENV)
+    """dock-offboard listening where the harness says (behind the proxy or not), its run folder under run_dir."""
+    sup.start(name, offboard_argv(config, ports.chaser_connection, ports.demo.zenoh_endpoint, run_dir / name,
+                                  exit_after_capture_s), env=CHILD_ENV)
 
 
 def start_proxy(ports: StackPorts, faults: Faults, seed: int) -> FaultProxy:
