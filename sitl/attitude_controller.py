@@ -1,8 +1,10 @@
 """PX4-like attitude controller at physics rate, in ENU/FLU.
 
 Quaternion error -> body-rate setpoint (P on the error's vector part, rate-limited) -> body torque
-(PID on the rate error, scaled by the inertia, plus the gyroscopic term). Scalar float arithmetic on purpose:
-for 3-vectors it is several times faster than numpy calls in the 1 kHz hot loop.
+(PID on the rate error, scaled by the inertia, plus the gyroscopic term). Offboard body-rate setpoints
+(SET_ATTITUDE_TARGET with the attitude ignored) enter the same rate loop directly (``update_rates``), as PX4's
+offboard body-rate mode bypasses its attitude controller. Scalar float arithmetic on purpose: for 3-vectors it
+is several times faster than numpy calls in the 1 kHz hot loop.
 """
 
 from __future__ import annotations
@@ -58,6 +60,18 @@ class AttitudeController:
         ry = ry if -m <= ry <= m else (m if ry > 0.0 else -m)
         rz, m = kq[2] * ez, mr[2]
         rz = rz if -m <= rz <= m else (m if rz > 0.0 else -m)
+        return self._rate_loop(rx, ry, rz, omega, integrate)
+
+    def update_rates(self, omega, rates_sp, integrate: bool = True) -> tuple[float, float, float]:
+        """Torque (FLU, N m) tracking the body-rate setpoint ``rates_sp`` (FLU rad/s), limited to the max rates."""
+        mr = self._max_rate
+        rx, ry, rz = rates_sp
+        rx = rx if -mr[0] <= rx <= mr[0] else (mr[0] if rx > 0.0 else -mr[0])
+        ry = ry if -mr[1] <= ry <= mr[1] else (mr[1] if ry > 0.0 else -mr[1])
+        rz = rz if -mr[2] <= rz <= mr[2] else (mr[2] if rz > 0.0 else -mr[2])
+        return self._rate_loop(rx, ry, rz, omega, integrate)
+
+    def _rate_loop(self, rx: float, ry: float, rz: float, omega, integrate: bool) -> tuple[float, float, float]:
         wx, wy, wz = omega
         exr, eyr, ezr = rx - wx, ry - wy, rz - wz
         if integrate:

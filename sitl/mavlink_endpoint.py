@@ -29,6 +29,9 @@ from sitl.transport import Address, Transport
 log = logging.getLogger(__name__)
 M = mavlink2
 
+TYPE_MASK_ROLL_RATE_IGNORE = 1
+TYPE_MASK_PITCH_RATE_IGNORE = 2
+TYPE_MASK_YAW_RATE_IGNORE = 4
 TYPE_MASK_THROTTLE_IGNORE = 64
 TYPE_MASK_ATTITUDE_IGNORE = 128
 FORCE_MAGIC = 21196
@@ -69,6 +72,8 @@ class WorldPort(Protocol):
     def truth(self, name: str) -> Any: ...
 
     def command_attitude(self, name: str, q_enu_flu: Any, thrust_norm: float) -> None: ...
+
+    def command_rates(self, name: str, rates_flu: Any, thrust_norm: float) -> None: ...
 
     def record_command(self, name: str, kind: str, payload: Any) -> None: ...
 
@@ -194,6 +199,7 @@ class _Setpoint:
     q_ned_frd: np.ndarray
     thrust: float
     type_mask: int
+    rates_frd: np.ndarray | None = None  # body rates (rad/s, FRD) when the setpoint is a rate setpoint
 
 
 @dataclass
@@ -311,14 +317,23 @@ class VehicleEndpoint:
             return
         mask = int(msg.type_mask)
         attitude_given = not mask & TYPE_MASK_ATTITUDE_IGNORE
+        # PX4: a rate setpoint needs both roll and pitch rates; the attitude, when given, takes precedence
+        rates_given = not attitude_given and not mask & (TYPE_MASK_ROLL_RATE_IGNORE | TYPE_MASK_PITCH_RATE_IGNORE)
         thrust_given = not mask & TYPE_MASK_THROTTLE_IGNORE
         q = None
+        rates = None
         if attitude_given:
             if not frames.is_unit_quaternion(msg.q):
                 link.counters.rx_rejected += 1
                 return
             q = np.asarray(msg.q, dtype=float)
             q = q / np.linalg.norm(q)
+        elif rates_given:
+            yaw_rate = 0.0 if mask & TYPE_MASK_YAW_RATE_IGNORE else float(msg.body_yaw_rate)
+            rates = np.array([float(msg.body_roll_rate), float(msg.body_pitch_rate), yaw_rate])
+            if not np.all(np.isfinite(rates)):
+                link.counters.rx_rejected += 1
+                return
         thrust = float(msg.thrust)
         if thrust_given and not math.isfinite(thrust):
             link.counters.rx_rejected += 1
@@ -329,11 +344,13 @@ class VehicleEndpoint:
         if not thrust_given:
             thrust = prev.thrust if prev is not None else self.settings.hover_thrust
         thrust = min(1.0, max(0.0, thrust))  # PX4 clips the normalised thrust
-        self._setpoint = _Setpoint(q, thrust, mask)
+        if attitude_given or rates_given:
+            self._setpoint = _Setpoint(q, thrust, mask, rates)
         self.world.record_command(
             self.identity.name, "set_attitude_target", (q[0], q[1], q[2], q[3], thrust, float(mask))
         )
-        if thrust_given:
+        # PX4 publishes offboard_control_mode only for an attitude or a body-rate setpoint
+        if thrust_given and (attitude_given or rates_given):
             self.commander.note_proof_of_life(now_s)
         self.apply_setpoint()
 
@@ -342,7 +359,10 @@ class VehicleEndpoint:
         sp = self._setpoint
         if sp is None or self.commander.mode is not FlightMode.OFFBOARD or not self.commander.armed:
             return
-        self.world.command_attitude(self.identity.name, frames.q_ned_frd_to_enu_flu(sp.q_ned_frd), sp.thrust)
+        if sp.rates_frd is not None:
+            self.world.command_rates(self.identity.name, frames.frd_to_flu(sp.rates_frd), sp.thrust)
+        else:
+            self.world.command_attitude(self.identity.name, frames.q_ned_frd_to_enu_flu(sp.q_ned_frd), sp.thrust)
 
     def _on_command_long(self, link: MavlinkLink, msg: MAVLinkMessage, now_s: float) -> None:
         params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
@@ -569,6 +589,11 @@ class VehicleEndpoint:
         sp = self._setpoint
         if sp is not None and self.commander.mode is FlightMode.OFFBOARD:
             q, thrust, mask = sp.q_ned_frd, sp.thrust, sp.type_mask
+            if sp.rates_frd is not None:  # a rate setpoint has no attitude: report the one flown now
+                r = sp.rates_frd
+                q = frames.q_enu_flu_to_ned_frd(np.asarray(truth.quaternion, dtype=float))
+                return link.factory.attitude_target_encode(boot_ms, mask, [float(v) for v in q], float(r[0]),
+                                                           float(r[1]), float(r[2]), thrust)
         else:
             # Not flying an offboard setpoint: report the attitude being held and the hover thrust.
             q = frames.q_enu_flu_to_ned_frd(np.asarray(truth.quaternion, dtype=float))

@@ -35,7 +35,7 @@ STREAM_WIND = 0
 STREAM_TARGET = 1
 
 # control modes of the physics-side flight controller (the wire half maps PX4 modes onto these)
-IDLE, ATTITUDE, HOLD, LAND = "idle", "attitude", "hold", "land"
+IDLE, ATTITUDE, RATES, HOLD, LAND = "idle", "attitude", "rates", "hold", "land"
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,7 @@ class _ChaserFC:
         self.mode = HOLD
         self.q_sp: tuple[float, float, float, float] = (math.cos(self.yaw / 2), 0.0, 0.0, math.sin(self.yaw / 2))
         self.thrust_sp = self.hover
+        self.rates_sp: tuple[float, float, float] = (0.0, 0.0, 0.0)  # FLU rad/s, in RATES mode
         self.hold_pos = tuple(float(x) for x in cfg.scenario.chaser_start)
         self.landed = False
         self.landed_timer = 0.0
@@ -154,7 +155,7 @@ class World:
         return list(self._contacts.collisions)
 
     def mode(self, name: str) -> str:
-        """The physics-side control mode: "idle" | "attitude" | "hold" | "land"."""
+        """The physics-side control mode: "idle" | "attitude" | "rates" | "hold" | "land"."""
         self._check_name(name)
         return self._fc.mode if name == "chaser" else self._target_mode
 
@@ -167,17 +168,33 @@ class World:
         """Attitude + normalised collective thrust setpoint, held until replaced. Bad values raise ValueError."""
         self._check_name(name)
         q = _unit_quaternion(q_enu_flu)
+        fc = self._offboard(name, ATTITUDE, thrust_norm)
+        if fc is not None:
+            fc.q_sp = q
+
+    def command_rates(self, name: str, rates_flu, thrust_norm: float) -> None:
+        """Body-rate (FLU rad/s) + normalised collective thrust setpoint, held until replaced. Bad values raise."""
+        self._check_name(name)
+        rates = np.asarray(rates_flu, dtype=float).reshape(-1)
+        if rates.shape != (3,) or not np.all(np.isfinite(rates)):
+            raise ValueError("body rates must be 3 finite numbers (FLU rad/s)")
+        fc = self._offboard(name, RATES, thrust_norm)
+        if fc is not None:
+            fc.rates_sp = (float(rates[0]), float(rates[1]), float(rates[2]))
+
+    def _offboard(self, name: str, mode: str, thrust_norm: float) -> _ChaserFC | None:
+        """Enter an offboard control mode with this thrust; the chaser's FC to set its setpoint on, or None."""
         thrust = float(thrust_norm)
         if not math.isfinite(thrust):
             raise ValueError("thrust_norm must be finite")
-        thrust = min(max(thrust, 0.0), 1.0)
         if name != "chaser":
-            self._target_mode = ATTITUDE    # the target is kinematic: its FC state only
-            return
+            self._target_mode = mode    # the target is kinematic: its FC state only
+            return None
         fc = self._fc
-        if fc.mode != ATTITUDE:
+        if fc.mode not in (ATTITUDE, RATES):  # attitude <-> rates keeps the rate loop's integrators
             fc.att.reset()
-        fc.mode, fc.q_sp, fc.thrust_sp = ATTITUDE, q, thrust
+        fc.mode, fc.thrust_sp = mode, min(max(thrust, 0.0), 1.0)
+        return fc
 
     def command_hold(self, name: str, position_enu: np.ndarray | None = None) -> None:
         """Position hold at ``position_enu`` (None = where it is now), start heading kept."""
@@ -297,12 +314,16 @@ class World:
         if not fc.armed or fc.mode == IDLE or (fc.mode == LAND and fc.landed):
             ph.ctrl[:] = 0.0
         else:
-            if fc.mode == ATTITUDE:
-                q_sp, thrust = fc.q_sp, fc.thrust_sp
-            else:
-                q_sp, thrust = fc.pos.update(p, v, fc.hold_pos, fc.yaw, descend=fc.mode == LAND)
             on_ground = self._contacts.chaser_on_ground
-            tx, ty, tz = fc.att.update(self._q, self._w, q_sp, integrate=not on_ground)
+            if fc.mode == RATES:
+                thrust = fc.thrust_sp
+                tx, ty, tz = fc.att.update_rates(self._w, fc.rates_sp, integrate=not on_ground)
+            else:
+                if fc.mode == ATTITUDE:
+                    q_sp, thrust = fc.q_sp, fc.thrust_sp
+                else:
+                    q_sp, thrust = fc.pos.update(p, v, fc.hold_pos, fc.yaw, descend=fc.mode == LAND)
+                tx, ty, tz = fc.att.update(self._q, self._w, q_sp, integrate=not on_ground)
             ph.ctrl[:] = fc.mixer.mix(thrust * fc.mass * fc.amax, tx, ty, tz)
         k = self._drag_k
         ph.xfrc_applied[self._chaser_body, 0:3] = (k * (wx - v[0]), k * (wy - v[1]), k * (wz - v[2]))
@@ -345,7 +366,7 @@ class World:
             self.truth_log.record_contact(ct, g1, g2)
         # land detector: touching the ground, slow, not asking for more than hover thrust
         on_ground = self._contacts.chaser_on_ground
-        if on_ground and fc.mode in (LAND, IDLE) or on_ground and fc.mode == ATTITUDE and fc.thrust_sp <= fc.hover:
+        if on_ground and fc.mode in (LAND, IDLE) or on_ground and fc.mode in (ATTITUDE, RATES) and fc.thrust_sp <= fc.hover:
             vx, vy, vz = self._v
             if vx * vx + vy * vy + vz * vz < self._landed_speed ** 2:
                 fc.landed_timer += self.dt
