@@ -3,6 +3,7 @@
 FROM python:3.11-slim AS build
 WORKDIR /src
 COPY pyproject.toml README.md ./
+COPY dockconfig ./dockconfig
 COPY offboard ./offboard
 COPY sitl ./sitl
 RUN python -m venv /opt/dronedock \

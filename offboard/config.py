@@ -8,79 +8,22 @@ the offboard process must not depend on how the simulator is built.
 
 from __future__ import annotations
 
-import math
-import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+from dockconfig.loader import ConfigFileError, describe_validation_error, read_config_data
+from dockconfig.schema import (DockingConfig, Obstacle, ScenarioConfig, Vec3, VehicleConfig, VehiclesConfig,
+                               WorldConfig, hover_thrust_problem)
+from dockconfig.schema import Strict as _Strict
 
-
-class ConfigError(ValueError):
-    """A config file that cannot be used; the message names the file and the key."""
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    @field_validator("*", mode="after")
-    @classmethod
-    def _finite(cls, value: Any) -> Any:
-        values = value if isinstance(value, list) else [value]
-        for item in values:
-            if isinstance(item, float) and not math.isfinite(item):
-                raise ValueError("must be finite")
-        return value
+__all__ = ["ConfigError", "DockingConfig", "Obstacle", "OffboardConfig", "ScenarioConfig", "VehicleConfig",
+           "VehiclesConfig", "WorldConfig", "load_offboard_config"]
 
 
-class Obstacle(_Strict):
-    kind: Literal["sphere"] = "sphere"
-    center: Vec3
-    radius: float = Field(gt=0)
-
-
-class WorldConfig(_Strict):
-    frame: Literal["ENU"] = "ENU"
-    origin: str = Field(min_length=1)
-    gravity: float = Field(gt=0)
-    home_lat_deg: float = Field(ge=-90, le=90)
-    home_lon_deg: float = Field(ge=-180, le=180)
-    home_alt_m: float
-    obstacles: list[Obstacle] = Field(default_factory=list)
-
-
-class ScenarioConfig(_Strict):
-    chaser_start: Vec3
-    target_start: Vec3
-    yaw_deg: float = Field(ge=-180, le=180)
-    target_motion: Literal["stationary", "constant_velocity"]
-    target_velocity: Vec3
-    target_disturbance_std: float = Field(ge=0)
-    duration_s: float = Field(gt=0)
-
-
-class DockingConfig(_Strict):
-    axis: Vec3
-    cone_half_angle_deg: float = Field(gt=0, lt=90)
-    eps_p: float = Field(gt=0)
-    eps_v: float = Field(gt=0)
-    chaser_interface: Vec3
-    target_interface: Vec3
-
-
-class VehicleConfig(_Strict):
-    sysid: int = Field(ge=1, le=255)
-    mass_kg: float = Field(gt=0)
-    arm_length_m: float = Field(gt=0)
-    max_thrust_per_mass: float = Field(gt=0)
-    hover_thrust: float = Field(gt=0, lt=1)
-
-
-class VehiclesConfig(_Strict):
-    chaser: VehicleConfig
-    target: VehicleConfig
+class ConfigError(ConfigFileError):
+    """A config file the companion processes cannot use; the message names the file and the key."""
 
 
 class PlannerWeights(_Strict):
@@ -200,64 +143,17 @@ class OffboardConfig(_Strict):
     extends: str | None = None
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def read_toml_tree(path: Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """Read ``path`` and the chain of files it ``extends``, merged (later files win)."""
-    path = Path(path).resolve()
-    if path in _seen:
-        raise ConfigError(f"{path}: extends: cycle through {' -> '.join(str(p) for p in _seen)}")
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{path}: file not found") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
-    parent = data.get("extends")
-    if parent is None:
-        return data
-    if not isinstance(parent, str):
-        raise ConfigError(f"{path}: extends: must be a file name")
-    base = read_toml_tree((path.parent / parent), _seen + (path,))
-    merged = _merge(base, data)
-    merged.pop("extends", None)
-    return merged
-
-
-def describe_validation_error(path: Path, exc: ValidationError) -> str:
-    lines = []
-    for err in exc.errors():
-        key = ".".join(str(part) for part in err["loc"]) or "<top>"
-        lines.append(f"{path}: {key}: {err['msg']}")
-    return "\n".join(lines)
-
-
 def load_offboard_config(path: str | Path, overrides: dict[str, Any] | None = None) -> OffboardConfig:
     """Load and validate; ``overrides`` is a nested dict merged over the file (used by campaigns)."""
     path = Path(path)
-    data = read_toml_tree(path)
-    if overrides:
-        data = _merge(data, overrides)
+    data = read_config_data(path, overrides, ConfigError)
     try:
         cfg = OffboardConfig.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(describe_validation_error(path, exc)) from None
     if cfg.planner.thrust_min >= cfg.planner.thrust_max:
         raise ConfigError(f"{path}: planner.thrust_min: must be below planner.thrust_max")
-    for name in ("chaser", "target"):
-        v = getattr(cfg.vehicles, name)
-        if abs(v.hover_thrust * v.max_thrust_per_mass - cfg.world.gravity) > 0.05 * cfg.world.gravity:
-            raise ConfigError(
-                f"{path}: vehicles.{name}.hover_thrust: hover_thrust * max_thrust_per_mass must equal gravity "
-                f"within 5 % (got {v.hover_thrust * v.max_thrust_per_mass:.3f} m/s^2)"
-            )
+    problem = hover_thrust_problem(path, cfg.vehicles, cfg.world.gravity)
+    if problem:
+        raise ConfigError(problem)
     return cfg

@@ -1,92 +1,30 @@
 """Configuration of the simulator: the tables of the shared TOML file that the SITL reads, validated on load.
 
 The SITL reads the same file as the offboard processes (``configs/paper.toml`` and scenario files that name it
-in ``extends``). It cannot import ``offboard/``, so the small loader is written again here with the same
-behaviour: tables merge key by key along the ``extends`` chain, unknown keys are errors, and every error reads
-``<file>: <dotted.key>: <message>``. The offboard-only tables (``planner``, ``estimator``, ``link``, ``zenoh``)
-are accepted without being interpreted.
+in ``extends``). The shared tables and the loader rules come from ``dockconfig/`` (this package may not import
+``offboard/``, nor it this one): tables merge key by key along the ``extends`` chain, unknown keys are errors,
+and every error reads ``<file>: <dotted.key>: <message>``. The offboard-only tables (``planner``, ``estimator``,
+``link``, ``zenoh``) are accepted without being interpreted.
 """
 
 from __future__ import annotations
 
-import math
-import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-NonNegVec3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
-PosVec3 = Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
+from dockconfig.loader import ConfigFileError, describe_validation_error, read_config_data
+from dockconfig.schema import (DockingConfig, NonNegVec3, Obstacle, PosVec3, ScenarioConfig, Vec3, VehicleConfig,
+                               VehiclesConfig, WorldConfig, hover_thrust_problem)
+from dockconfig.schema import Strict as _Strict
+
+__all__ = ["DockingConfig", "Obstacle", "ScenarioConfig", "SitlConfig", "SitlConfigError", "VehicleConfig",
+           "VehiclesConfig", "WorldConfig", "load_sitl_config"]
 
 
-class SitlConfigError(ValueError):
+class SitlConfigError(ConfigFileError):
     """A config file the simulator cannot use; the message names the file and the key."""
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    @field_validator("*", mode="after")
-    @classmethod
-    def _finite(cls, value: Any) -> Any:
-        values = value if isinstance(value, list) else [value]
-        for item in values:
-            if isinstance(item, float) and not math.isfinite(item):
-                raise ValueError("must be finite")
-        return value
-
-
-# --- tables shared with the offboard side (same fields, validated independently) -------------------------
-
-
-class Obstacle(_Strict):
-    kind: Literal["sphere"] = "sphere"
-    center: Vec3
-    radius: float = Field(gt=0)
-
-
-class WorldConfig(_Strict):
-    frame: Literal["ENU"] = "ENU"
-    origin: str = Field(min_length=1)
-    gravity: float = Field(gt=0)
-    home_lat_deg: float = Field(ge=-90, le=90)
-    home_lon_deg: float = Field(ge=-180, le=180)
-    home_alt_m: float
-    obstacles: list[Obstacle] = Field(default_factory=list)
-
-
-class ScenarioConfig(_Strict):
-    chaser_start: Vec3
-    target_start: Vec3
-    yaw_deg: float = Field(ge=-180, le=180)
-    target_motion: Literal["stationary", "constant_velocity"]
-    target_velocity: Vec3
-    target_disturbance_std: float = Field(ge=0)
-    duration_s: float = Field(gt=0)
-
-
-class DockingConfig(_Strict):
-    axis: Vec3
-    cone_half_angle_deg: float = Field(gt=0, lt=90)
-    eps_p: float = Field(gt=0)
-    eps_v: float = Field(gt=0)
-    chaser_interface: Vec3
-    target_interface: Vec3
-
-
-class VehicleConfig(_Strict):
-    sysid: int = Field(ge=1, le=255)
-    mass_kg: float = Field(gt=0)
-    arm_length_m: float = Field(gt=0)
-    max_thrust_per_mass: float = Field(gt=0)
-    hover_thrust: float = Field(gt=0, lt=1)
-
-
-class VehiclesConfig(_Strict):
-    chaser: VehicleConfig
-    target: VehicleConfig
 
 
 # --- the simulator's own tables ---------------------------------------------------------------------------
@@ -188,59 +126,18 @@ class SitlConfig(_Strict):
         return getattr(self.vehicles, name)
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def _read_tree(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
-    path = Path(path).resolve()
-    if path in seen:
-        raise SitlConfigError(f"{path}: extends: cycle through {' -> '.join(str(p) for p in seen)}")
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise SitlConfigError(f"{path}: file not found") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise SitlConfigError(f"{path}: not valid TOML: {exc}") from exc
-    parent = data.get("extends")
-    if parent is None:
-        return data
-    if not isinstance(parent, str):
-        raise SitlConfigError(f"{path}: extends: must be a file name")
-    merged = _merge(_read_tree(path.parent / parent, seen + (path,)), data)
-    merged.pop("extends", None)
-    return merged
-
-
 def load_sitl_config(path: str | Path, overrides: dict[str, Any] | None = None) -> SitlConfig:
     """Load and validate ``path`` (following ``extends``); ``overrides`` is a nested dict merged over it."""
     path = Path(path)
-    data = _read_tree(path)
-    if overrides:
-        data = _merge(data, overrides)
+    data = read_config_data(path, overrides, SitlConfigError)
     data.pop("source_path", None)
     try:
         cfg = SitlConfig.model_validate({**data, "source_path": str(path.resolve())})
     except ValidationError as exc:
-        lines = []
-        for err in exc.errors():
-            key = ".".join(str(part) for part in err["loc"]) or "<top>"
-            lines.append(f"{path}: {key}: {err['msg']}")
-        raise SitlConfigError("\n".join(lines)) from None
-    for name in ("chaser", "target"):
-        v = cfg.vehicle(name)
-        if abs(v.hover_thrust * v.max_thrust_per_mass - cfg.world.gravity) > 0.05 * cfg.world.gravity:
-            raise SitlConfigError(
-                f"{path}: vehicles.{name}.hover_thrust: hover_thrust * max_thrust_per_mass must equal gravity "
-                f"within 5 % (got {v.hover_thrust * v.max_thrust_per_mass:.3f} m/s^2)"
-            )
+        raise SitlConfigError(describe_validation_error(path, exc)) from None
+    problem = hover_thrust_problem(path, cfg.vehicles, cfg.world.gravity)
+    if problem:
+        raise SitlConfigError(problem)
     min_z = cfg.sitl.airframe.body_half_z + 0.05
     for key in ("chaser_start", "target_start"):
         if getattr(cfg.scenario, key)[2] < min_z:

@@ -1,0 +1,86 @@
+"""The config tables both sides read, validated the same way (frozen, no unknown keys, finite numbers)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+NonNegVec3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
+PosVec3 = Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
+
+
+class Strict(BaseModel):
+    """Base of every config table: immutable, unknown keys rejected, NaN/inf rejected."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _finite(cls, value: Any) -> Any:
+        values = value if isinstance(value, list) else [value]
+        for item in values:
+            if isinstance(item, float) and not math.isfinite(item):
+                raise ValueError("must be finite")
+        return value
+
+
+class Obstacle(Strict):
+    kind: Literal["sphere"] = "sphere"
+    center: Vec3
+    radius: float = Field(gt=0)
+
+
+class WorldConfig(Strict):
+    frame: Literal["ENU"] = "ENU"
+    origin: str = Field(min_length=1)
+    gravity: float = Field(gt=0)
+    home_lat_deg: float = Field(ge=-90, le=90)
+    home_lon_deg: float = Field(ge=-180, le=180)
+    home_alt_m: float
+    obstacles: list[Obstacle] = Field(default_factory=list)
+
+
+class ScenarioConfig(Strict):
+    chaser_start: Vec3
+    target_start: Vec3
+    yaw_deg: float = Field(ge=-180, le=180)
+    target_motion: Literal["stationary", "constant_velocity"]
+    target_velocity: Vec3
+    target_disturbance_std: float = Field(ge=0)
+    duration_s: float = Field(gt=0)
+
+
+class DockingConfig(Strict):
+    axis: Vec3
+    cone_half_angle_deg: float = Field(gt=0, lt=90)
+    eps_p: float = Field(gt=0)
+    eps_v: float = Field(gt=0)
+    chaser_interface: Vec3
+    target_interface: Vec3
+
+
+class VehicleConfig(Strict):
+    sysid: int = Field(ge=1, le=255)
+    mass_kg: float = Field(gt=0)
+    arm_length_m: float = Field(gt=0)
+    max_thrust_per_mass: float = Field(gt=0)
+    hover_thrust: float = Field(gt=0, lt=1)
+
+
+class VehiclesConfig(Strict):
+    chaser: VehicleConfig
+    target: VehicleConfig
+
+
+def hover_thrust_problem(path: Path, vehicles: VehiclesConfig, gravity: float) -> str | None:
+    """The error message if a vehicle's hover thrust and maximum thrust disagree with gravity (> 5 %), else None."""
+    for name in ("chaser", "target"):
+        v = getattr(vehicles, name)
+        if abs(v.hover_thrust * v.max_thrust_per_mass - gravity) > 0.05 * gravity:
+            return (f"{path}: vehicles.{name}.hover_thrust: hover_thrust * max_thrust_per_mass must equal gravity "
+                    f"within 5 % (got {v.hover_thrust * v.max_thrust_per_mass:.3f} m/s^2)")
+    return None
