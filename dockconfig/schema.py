@@ -48,10 +48,14 @@ class ScenarioConfig(Strict):
     chaser_start: Vec3
     target_start: Vec3
     yaw_deg: float = Field(ge=-180, le=180)
-    target_motion: Literal["stationary", "constant_velocity"]
+    target_motion: Literal["stationary", "constant_velocity", "circle"]
     target_velocity: Vec3
     target_disturbance_std: float = Field(ge=0)
     duration_s: float = Field(gt=0)
+    # "circle": a manoeuvring target turning at constant speed in the horizontal plane, starting at target_start
+    # heading along +x (counter-clockwise seen from above for a positive radius)
+    target_circle_radius_m: float = Field(default=1.0, gt=0)
+    target_circle_speed_mps: float = Field(default=0.3, ge=0)
 
 
 class DockingConfig(Strict):

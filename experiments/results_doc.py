@@ -343,6 +343,11 @@ point (`planner.corridor_check`). Without it the descent beside the sphere trade
 distance against the obstacle (ablation rows "no corridor check"). It changes nothing in the paper's scenarios,
 whose target is 2 m from the sphere. The cone-violation window follows the planner there: it stays shut while
 the planner reports the corridor blocked (the chaser is holding beside the standoff, not approaching).
+
+A manoeuvring target, which the paper does not fly either (scenario "circling target": 0.5 m/s on a 0.8 m radius,
+0.31 m/s^2 towards the centre, plus the wind drift), is where the target-drift fit of deviation 1 matters most:
+the same fit that follows a wind-drifting target follows the turn (ablation row "circling target, CV
+prediction": the straight-line prediction of the plain CV state).
 """
 
 

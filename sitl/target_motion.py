@@ -6,8 +6,8 @@ relaxes toward the wind velocity with the drag time constant (a passive body dri
 ENU axis by ``sitl.target_wind_coupling`` (a scenario can set the vertical one to 0 for a target that holds its
 altitude); ``scenario.target_disturbance_std`` is the random acceleration in m/s^2 per sqrt(s).
 Positions are integrated semi-implicitly, so the reported velocity is exactly the rate at which the body moves.
-New motion models (accelerating, manoeuvring) are additions: implement :class:`TargetMotion` and register it in
-:func:`make_target_motion`.
+Motion models: stationary, constant velocity, and a circling (manoeuvring) target; more are additions: implement
+:class:`TargetMotion` and register it in :func:`make_target_motion`.
 """
 
 from __future__ import annotations
@@ -45,6 +45,22 @@ class ConstantVelocity:
         return (vx * t, vy * t, vz * t), (vx, vy, vz), (0.0, 0.0, 0.0)
 
 
+@dataclass(frozen=True)
+class Circle:
+    """A manoeuvring target: constant speed on a horizontal circle through the start, heading +x at t = 0, turning
+    left (counter-clockwise from above). Its acceleration, speed^2 / radius towards the centre, never stops
+    changing direction: what a constant-velocity prediction cannot follow."""
+
+    radius: float
+    speed: float
+
+    def nominal(self, t: float):
+        r, w = self.radius, self.speed / self.radius
+        c, s = math.cos(w * t), math.sin(w * t)
+        a = self.speed * w
+        return (r * s, r * (1.0 - c), 0.0), (self.speed * c, self.speed * s, 0.0), (-a * s, a * c, 0.0)
+
+
 def make_target_motion(cfg: SitlConfig) -> TargetMotion:
     kind = cfg.scenario.target_motion
     if kind == "stationary":
@@ -52,6 +68,8 @@ def make_target_motion(cfg: SitlConfig) -> TargetMotion:
     if kind == "constant_velocity":
         v = cfg.scenario.target_velocity
         return ConstantVelocity((float(v[0]), float(v[1]), float(v[2])))
+    if kind == "circle":
+        return Circle(cfg.scenario.target_circle_radius_m, cfg.scenario.target_circle_speed_mps)
     raise ValueError(f"scenario.target_motion: unknown motion model {kind!r}")
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sitl.config import load_sitl_config
-from sitl.target_motion import ConstantVelocity, Stationary, make_target_motion
+from sitl.target_motion import Circle, ConstantVelocity, Stationary, make_target_motion
 from sitl.world import World
 
 PAPER = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
@@ -28,6 +28,30 @@ def test_constant_velocity_target_without_disturbance_moves_exactly_at_table_one
     assert np.allclose(t.velocity, [0.15, 0.10, 0.0])
     assert np.allclose(t.position, np.array(cfg.scenario.target_start) + 2.0 * np.array([0.15, 0.10, 0.0]))
     assert np.allclose(world.physics.mocap_pos[0], t.position)       # the MuJoCo body is where we say
+
+
+def test_circling_target_keeps_its_speed_turns_left_and_closes_the_circle():
+    over = {"scenario": {"target_motion": "circle", "target_circle_radius_m": 1.5, "target_circle_speed_mps": 0.4,
+                         "target_disturbance_std": 0.0}, "wind": {"sigma": 0.0}}
+    cfg = load_sitl_config(PAPER, over)
+    motion = make_target_motion(cfg)
+    assert motion == Circle(1.5, 0.4)
+    period = 2.0 * np.pi * 1.5 / 0.4
+    for t in np.linspace(0.0, period, 17):
+        (ox, oy, oz), v, a = motion.nominal(float(t))
+        assert np.hypot(ox, oy - 1.5) == pytest.approx(1.5)          # on the circle centred 1.5 m to the left
+        assert np.linalg.norm(v) == pytest.approx(0.4) and oz == 0.0
+        assert np.linalg.norm(a) == pytest.approx(0.4 ** 2 / 1.5)    # centripetal
+        # velocity is the derivative of the offset (central difference)
+        h = 1e-5
+        (px, py, _), _, _ = motion.nominal(float(t) + h)
+        (mx, my, _), _, _ = motion.nominal(float(t) - h)
+        assert np.allclose([(px - mx) / (2 * h), (py - my) / (2 * h)], v[:2], atol=1e-6)
+    assert motion.nominal(0.0)[1] == (0.4, 0.0, 0.0) and motion.nominal(0.0)[2][1] > 0   # heading +x, turning left
+    world = World(cfg, seed=0)
+    world.step(int(round(period / 4 / world.dt)))                  # a quarter turn: 1.5 m ahead, 1.5 m left
+    assert np.allclose(world.truth("target").position, np.array(cfg.scenario.target_start) + [1.5, 1.5, 0.0],
+                       atol=2e-3)
 
 
 def test_reported_target_velocity_is_the_rate_its_body_moves():
