@@ -347,7 +347,8 @@ the planner reports the corridor blocked (the chaser is holding beside the stand
 A manoeuvring target, which the paper does not fly either (scenario "circling target": 0.5 m/s on a 0.8 m radius,
 0.31 m/s^2 towards the centre, plus the wind drift), is where the target-drift fit of deviation 1 matters most:
 the same fit that follows a wind-drifting target follows the turn (ablation row "circling target, CV
-prediction": the straight-line prediction of the plain CV state).
+prediction": the straight-line prediction of the plain CV state). Its longest dock times are trials in which the
+wind carried the circle towards the obstacle and the chaser held its standoff until the docking corridor cleared.
 """
 
 
