@@ -3,6 +3,7 @@ from pathlib import Path
 import pytest
 
 from offboard.config import ConfigError, load_offboard_config
+from sitl.config import load_sitl_config
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -49,3 +50,9 @@ def test_real_px4_config_loads_and_names_a_serial_link():
     cfg = load_offboard_config(CONFIGS / "real_px4.toml")
     assert cfg.link.connection.startswith("serial:")
     assert abs(cfg.vehicles.chaser.hover_thrust * cfg.vehicles.chaser.max_thrust_per_mass - cfg.world.gravity) < 0.05
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_scenario_config_loads_on_both_sides(path):
+    assert load_offboard_config(path).name
+    assert load_sitl_config(path).name
