@@ -370,4 +370,6 @@ class ChaserCompanion:
             "distance": rel,
             "speed": speed,
             "mode": None if self.link.status is None else self.link.status.mode_name,
+            # the approach is holding at the standoff because an obstacle is in the docking corridor
+            "corridor_blocked": bool(self.plan is not None and self.plan.corridor_blocked),
         }

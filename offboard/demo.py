@@ -153,7 +153,9 @@ def _format_progress(p: dict) -> str:
         v = p.get(key)
         return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
 
-    return f"t={num('t', '6.2f')} s  phase={p.get('phase', '-'):<11} distance={num('distance', '5.2f')} m  speed={num('speed', '4.2f')} m/s  mode={p.get('mode') or '-'}"
+    phase = str(p.get("phase", "-")) + (" (corridor blocked)" if p.get("corridor_blocked") else "")
+    return (f"t={num('t', '6.2f')} s  phase={phase:<11} distance={num('distance', '5.2f')} m  "
+            f"speed={num('speed', '4.2f')} m/s  mode={p.get('mode') or '-'}")
 
 
 def _write_run_config(opts: DemoOptions) -> None:
