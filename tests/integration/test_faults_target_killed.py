@@ -17,6 +17,7 @@ import pytest
 from fault_harness import PAPER, phase_is, progress, stack_ports, start_all, start_target, stop_and_read_truth
 from offboard.demo import is_capture
 from offboard.supervisor import Supervisor
+from sitl.config import load_sitl_config
 
 pytestmark = pytest.mark.integration
 
@@ -58,5 +59,9 @@ def test_target_companion_killed_mid_approach_aborts_within_0_5_s_touches_nothin
     assert [c for c in truth.contacts if t_kill <= c.time_s <= t_restart] == []
     assert truth.collisions == ()
     gap = float(np.linalg.norm(truth.chaser.pos[window] - truth.target.pos[window], axis=1).min())
+    # the target drifts with the wind for the whole run and passes near the obstacle (the CI-found rotor contact)
+    obstacle = min(float(np.linalg.norm(truth.chaser.pos - np.asarray(o.center), axis=1).min()) - o.radius
+                   for o in load_sitl_config(PAPER).world.obstacles)
     print(f"MEASURED abort {delay:.3f} s (vehicle time) after the kill; closest chaser-target centre distance while "
-          f"the target was gone {gap:.3f} m; docked at t={got.payload['t']:.2f} s (restart at t={t_restart:.2f} s)")
+          f"the target was gone {gap:.3f} m; docked at t={got.payload['t']:.2f} s (restart at t={t_restart:.2f} s); "
+          f"chaser centre to obstacle surface min {obstacle:.3f} m")
