@@ -189,6 +189,15 @@ def _pct(values: np.ndarray, q: float) -> float | None:
     return float(np.percentile(values, q)) if len(values) else None
 
 
+def _since_last_clock_reset(plans: tuple[PlanRecord, ...]) -> tuple[PlanRecord, ...]:
+    """The plans after the vehicle clock last went back (a restarted SITL: its truth log starts again too)."""
+    start = 0
+    for i in range(1, len(plans)):
+        if plans[i].t < plans[i - 1].t:
+            start = i
+    return plans[start:]
+
+
 def corridor_blocked_mask(plans: tuple[PlanRecord, ...], t: np.ndarray) -> np.ndarray:
     """True at the samples whose latest plan (by plan time) reported the docking corridor blocked."""
     if not plans:
@@ -271,7 +280,7 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
         raise ValueError(f"{run.path}: the truth log has no finite samples up to t = {end:.3f} s")
 
     angle, lateral = approach_geometry(truth.dock_dp, cfg.docking.axis)
-    plans = run.offboard.plans if run.offboard is not None else ()
+    plans = _since_last_clock_reset(run.offboard.plans if run.offboard is not None else ())
     releases = cone_releases(plans, end)
     opens = window & (lateral < cfg.planner.cone_lateral_threshold) & ~corridor_blocked_mask(plans, t)
     if releases:

@@ -109,8 +109,9 @@ class Planner:
 
     def corridor_blocked(self, pos: np.ndarray) -> int | None:
         """Index of the first obstacle within the docking corridor of any predicted target position (rows of
-        ``pos``), else None (always None with ``planner.corridor_check`` off). The corridor of a knot is the segment from its docking point up the docking axis to its
-        standoff point; an obstacle blocks it when its centre is nearer than its clearance + ``corridor_margin``."""
+        ``pos``), else None (always None with ``planner.corridor_check`` off). The corridor of a knot is the
+        segment from its docking point up the docking axis to its standoff point; an obstacle blocks it when its
+        centre is nearer than its clearance + ``corridor_margin``."""
         obs = self.scp.obstacles
         if obs.shape[0] == 0 or not self.cfg.planner.corridor_check:
             return None

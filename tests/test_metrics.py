@@ -149,6 +149,10 @@ _VIOLATION = 45.0 - CFG.docking.cone_half_angle_deg
         # corridor blocked until 1.7 s: the chaser was holding beside the standoff, the window stays shut
         pytest.param([dict(_plan(0.1 * k, k >= 17), corridor_blocked=k < 17) for k in range(30)], 0, 1.7, 0.0,
                      id="corridor-blocked-shut"),
+        # a log that spans a restarted vehicle (its clock went back): only the plans after the reset count
+        # (the old vehicle's release at 1.6 s would otherwise shut the window over the 45 deg samples)
+        pytest.param([_plan(0.1 * k, k < 16) for k in range(20)] + [_plan(0.1 * k, k >= 2) for k in range(30)],
+                     0, 0.0, _VIOLATION, id="clock-reset"),
     ],
 )
 def test_the_cone_window_follows_the_planners_go_arounds_and_corridor_holds(tmp_path, plans, releases, opens_s,
