@@ -335,6 +335,10 @@ interface reaches eps_p = 0.21 m, so the latch (eps_v = 0.15 m/s) waits until ~0
 centimetres a 10 deg cone leaves ~2.5 cm of lateral room, about the chaser's position-estimate noise (its 2 cm
 measurements; Table I's position process noise makes the filter follow each sample). At 1.4 s it arrives at
 0.21 m with 0.15 m/s and the latch closes on arrival. Ablation rows "glide 1.0 s": the same seeds before.
+Even so, the 10 deg cone is crossed in the last ~20 cm of a few trials: that band is about the chaser's
+position-estimate noise. With less position process noise in the chaser filter than Table I gives, the estimate
+is smoother (ablation row "chaser position process noise 0.01"); that would be another deviation from Table I,
+and it is not taken.
 
 One behaviour the paper does not have was added, for a case it does not run (scenario "target passing under the
 obstacle"): the planner does not start the final descent, and releases a latched cone, while an obstacle is
