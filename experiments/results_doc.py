@@ -319,9 +319,10 @@ the comment, and the ablation campaign above reruns the same seeds without them;
    0.5 m with a rotor towards the sphere touches it (ablation row "clearance 0.5": collisions with the rotor
    geoms). 0.65 m = R_o + the hull's bounding radius, and the planner adds `planner.obstacle_margin` = 0.10 m at
    its knots for the chord between knots and the chaser's tracking and estimation error, which the plan cannot
-   see (with 0.02 m a chaser docking a target that drifts under the sphere rides the boundary with a rotor tip
-   1-2 cm from it: ablation row "margin 0.02"). The wider detour costs control effort (compare the
-   hover-deviation energy of the "clearance 0.5" row with the constant-velocity row above).
+   see (with 0.02 m a chaser docking a target that drifts under the sphere rides the boundary: ablation row
+   "margin 0.02, no corridor check", closest centre distance 0.633 m, where a rotor tip can reach the surface).
+   The wider detour costs control effort (compare the hover-deviation energy of the "clearance 0.5" row with the
+   constant-velocity row above).
 3. **Cone sweep: the cone switch scaled to the cone** (`configs/campaigns/cone_sweep.toml`, 10 and 20 deg only).
    The cone switches on below `planner.cone_lateral_threshold` = 0.25 m of lateral offset; at the 0.6 m standoff
    height that is 22.6 deg off the axis, so for narrower cones the metric's window would open while the chaser is
@@ -351,8 +352,10 @@ the planner reports the corridor blocked (the chaser is holding beside the stand
 A manoeuvring target, which the paper does not fly either (scenario "circling target": 0.5 m/s on a 0.8 m radius,
 0.31 m/s^2 towards the centre, plus the wind drift), is where the target-drift fit of deviation 1 matters most:
 the same fit that follows a wind-drifting target follows the turn (ablation row "circling target, CV
-prediction": the straight-line prediction of the plain CV state). Its longest dock times are trials in which the
-wind carried the circle towards the obstacle and the chaser held its standoff until the docking corridor cleared.
+prediction": the straight-line prediction of the plain CV state). Its two long trials began with the docking
+corridor blocked: in one the wind carried the circle within 0.67 m (horizontally) of the sphere; in the other the
+2.5 s prediction of the turn swung towards it while the target itself stayed 1.1 m or more away, and after that
+go-around the chaser had to catch up with the turn before the cone latched again.
 """
 
 

@@ -4,8 +4,8 @@ a rotor tip comes. The CI run that found it: the target's companion killed, the 
 the obstacle during the re-approach, rotor 1 touching the sphere (multi-process). Here the same geometry, seeded and
 in lockstep (the real SITL, companion and planner objects): the target moves under the obstacle at 0.35 m/s.
 
-With the earlier 0.02 m margin these seeds left 0.013-0.021 m between a rotor tip and the sphere; with the
-configured one they leave >= 0.07 m.
+With the earlier 0.02 m margin these seeds left 0.021-0.042 m between a rotor tip and the sphere (0.013-0.022 m
+before the docking-corridor check existed); with the configured 0.10 m they leave 0.101-0.121 m.
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ from fault_harness import (PAPER, await_capture_and_stop, captured, collisions, 
 from offboard.config import load_offboard_config
 from offboard.sample_auth import OVERHEAD, auth_secret, seal
 from offboard.supervisor import Supervisor
+from offboard.target_state import state_key_expr
 from offboard.zenoh_link import ZenohLink
 
 pytestmark = pytest.mark.integration
@@ -62,7 +63,7 @@ def _run_rogue(tmp_path, config, payloads_from) -> tuple[int, list, dict | None]
     ROGUE_S during standoff/approach; returns (sent, SITL lines, offboard RESULT)."""
     ports = stack_ports()
     cfg = load_offboard_config(config)
-    key = f"{cfg.zenoh.key_prefix}/target/state"
+    key = state_key_expr(cfg.zenoh.key_prefix, "target")  # the key the real dock-target publishes on
     with Supervisor(tmp_path) as sup:
         start_all(sup, config, tmp_path, ports, seed=2, speed_factor=1.0)
         assert sup.wait_for(lambda l: l.process == "target" and l.tag == "READY", timeout=30) is not None
