@@ -67,6 +67,10 @@ class DockingConfig(Strict):
     cone_half_angle_deg: float = Field(gt=0, lt=90)
     eps_p: float = Field(gt=0)
     eps_v: float = Field(gt=0)
+    # The latch closes once the rule (|dp| <= eps_p, |dv| <= eps_v) has held this long without a break. 0 is the
+    # paper's instantaneous rule, which a chaser crossing the capture ball just under eps_v meets in passing; a
+    # dwell asks for a held docking point (issue 13: "a fly-through capture does not count").
+    capture_dwell_s: float = Field(default=0.0, ge=0, le=5.0)
     chaser_interface: Vec3
     target_interface: Vec3
 

@@ -101,6 +101,10 @@ def load_campaign(path: str | Path) -> Campaign:
             load_sitl_config(camp.config_path, case.overrides)
         except (ConfigError, SitlConfigError) as exc:
             raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): {exc}") from None
+        kinds = autopilots(camp.config_path, case.overrides)
+        if len(kinds) > 1:
+            raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): vehicles.*.autopilot: a trial flies "
+                                f"every vehicle on one kind of flight controller, got {sorted(kinds)}")
     return camp
 
 
@@ -114,27 +118,57 @@ class TrialSpec:
     run_dir: str | None
 
 
+def autopilots(config: str | Path, overrides: dict[str, Any]) -> set[str]:
+    """The flight-controller kinds of a case's vehicles (``[vehicles.<name>] autopilot``)."""
+    from sitl.config import VEHICLE_NAMES, load_sitl_config
+
+    cfg = load_sitl_config(Path(config), overrides)
+    return {cfg.vehicle(name).autopilot for name in VEHICLE_NAMES}
+
+
+def on_px4(spec: TrialSpec) -> bool:
+    return autopilots(spec.config, spec.overrides) == {"px4"}
+
+
 def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
-    """One trial in the calling process; returns its metrics as plain data (picklable for any executor)."""
-    from experiments.lockstep import LockstepTrial
+    """One trial in the calling process; returns its metrics as plain data (picklable for any executor). A case
+    whose vehicles are on PX4 runs the multi-process PX4 stack (experiments/px4_trial.py); any other a lockstep
+    trial. Either way the metrics come from the run folder's truth log."""
     from experiments.metrics import compute_metrics
     from experiments.run_folder import load_run_folder, write_run_config
+    from offboard.config import load_offboard_config
 
     run_dir = Path(spec.run_dir) if spec.run_dir else None
     if run_dir is None:
         raise CampaignError("a campaign trial needs a run folder (metrics come from the SITL truth log)")
-    write_run_config(run_dir, Path(spec.config), spec.overrides, spec.seed)
-    trial = LockstepTrial(Path(spec.config), spec.seed, run_dir, overrides=spec.overrides)
-    result = trial.run()
-    metrics = compute_metrics(load_run_folder(run_dir), trial.cfg)
+    if on_px4(spec):
+        from experiments.px4_trial import run_px4_trial
+
+        px4 = run_px4_trial(Path(spec.config), spec.seed, run_dir, spec.overrides)
+        # The processes read the overlay; the run folder names it (and no overrides on top of it).
+        write_run_config(run_dir, px4.config_path, {}, spec.seed)
+        cfg = load_offboard_config(Path(spec.config), spec.overrides)
+        sim_time, wall_time, rtf = px4.sim_time_s, px4.wall_time_s, px4.real_time_factor
+        extra = {"autopilot": "px4", "px4_reason": px4.demo.reason}
+    else:
+        from experiments.lockstep import LockstepTrial
+
+        write_run_config(run_dir, Path(spec.config), spec.overrides, spec.seed)
+        trial = LockstepTrial(Path(spec.config), spec.seed, run_dir, overrides=spec.overrides)
+        result = trial.run()
+        cfg = trial.cfg
+        sim_time, wall_time, rtf = result.sim_time_s, result.wall_time_s, result.real_time_factor
+        extra = {"autopilot": "emulated"}
+    metrics = compute_metrics(load_run_folder(run_dir), cfg)
     row = {
         "case": spec.case_label,
         "case_index": spec.case_index,
         "seed": spec.seed,
         **metrics.to_dict(),
-        "sim_time_s": result.sim_time_s,
-        "wall_time_s": result.wall_time_s,
-        "real_time_factor": result.real_time_factor,
+        **extra,
+        "sim_time_s": sim_time,
+        "wall_time_s": wall_time,
+        "real_time_factor": rtf,
     }
     (run_dir / "metrics.json").write_text(json.dumps(row, indent=2, default=_plain))
     return row
@@ -163,15 +197,27 @@ def _slug(text: str) -> str:
 
 
 # ---- executors -------------------------------------------------------------------------------------------------
+def run_serial(specs: list[TrialSpec], on_done: Callable[[dict], None]) -> list[dict]:
+    rows: list[dict] = []
+    for spec in specs:
+        rows.append(run_trial_spec(spec))
+        on_done(rows[-1])
+    return rows
+
+
+def split_px4(specs: list[TrialSpec]) -> tuple[list[TrialSpec], list[TrialSpec]]:
+    """(lockstep specs, PX4 specs): PX4 instances own fixed ports, so PX4 trials run one at a time, here."""
+    flags = [on_px4(s) for s in specs]
+    return [s for s, f in zip(specs, flags) if not f], [s for s, f in zip(specs, flags) if f]
+
+
 def run_local(specs: list[TrialSpec], workers: int, on_done: Callable[[dict], None]) -> list[dict]:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    rows: list[dict] = []
-    if workers <= 1:
-        for spec in specs:
-            rows.append(run_trial_spec(spec))
-            on_done(rows[-1])
-        return rows
+    specs, px4 = split_px4(specs)
+    rows = run_serial(px4, on_done)   # first: a missing or broken PX4 shows before the long part
+    if workers <= 1 or not specs:
+        return rows + run_serial(specs, on_done)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_trial_spec, s) for s in specs]
         for fut in as_completed(futures):
@@ -184,10 +230,11 @@ def run_dask(specs: list[TrialSpec], scheduler: str | object, on_done: Callable[
     """`scheduler`: an address (tcp://host:8786) or a dask.distributed cluster object (LocalCluster in tests)."""
     from distributed import Client, as_completed
 
+    specs, px4 = split_px4(specs)
+    rows = run_serial(px4, on_done)   # PX4 trials on this machine: they need its PX4 build and its ports
     client = Client(scheduler)
     try:
         futures = client.map(run_trial_spec, specs, pure=False)
-        rows: list[dict] = []
         for fut in as_completed(futures):
             rows.append(fut.result())
             on_done(rows[-1])
@@ -250,11 +297,15 @@ class CaseSummary:
     energy_hover_dev_mean: float
     min_clearance_m: float
     collisions: int
+    held: int               # docked trials whose interface stayed within eps_p for HOLD_S before the latch
     fallbacks: int          # plans that were not an adopted SCP solution (failed solves + no step adopted)
     no_step_replans: int    # of them: replans whose every SCP step was rejected
     solve_iter_median_ms: float
     paper: dict[str, Any]
     sweep_value: float | None
+
+
+HOLD_S = 0.5   # a docking point held this long within eps_p before the latch is not a fly-through (issue 13)
 
 
 def _mean(values: Iterable[float]) -> float:
@@ -290,6 +341,7 @@ def summarise(camp: Campaign, rows: list[dict]) -> list[CaseSummary]:
                 energy_hover_dev_mean=_mean(r["energy_hover_deviation"] for r in docked),
                 min_clearance_m=_min(r["min_obstacle_distance_m"] for r in rs),
                 collisions=sum(int(r["collisions"]) for r in rs),
+                held=sum(1 for r in docked if (r.get("hold_before_capture_s") or 0.0) >= HOLD_S),
                 fallbacks=sum(int(r.get("planner_fallbacks") or 0) for r in rs),
                 no_step_replans=sum(int(r.get("planner_no_step_replans") or 0) for r in rs),
                 solve_iter_median_ms=_mean(r.get("planner_solve_ms_median") for r in rs),
@@ -314,16 +366,17 @@ def markdown_table(camp: Campaign, summaries: list[CaseSummary]) -> str:
     head = (
         "| case | docked | dock time (s) mean / max | paper dock time (s) | peak cone viol. (deg) mean / max | "
         "paper cone viol. (deg) | E = sum u^2 dt | paper E | E hover-dev | min obstacle distance (m) | "
-        "collisions | fallbacks (of them no step adopted) | solve/iter median (ms) |"
+        f"collisions | held {HOLD_S:g} s within eps_p before latch | fallbacks (of them no step adopted) | "
+        "solve/iter median (ms) |"
     )
-    lines = [head, "|" + "|".join(["---"] * 13) + "|"]
+    lines = [head, "|" + "|".join(["---"] * 14) + "|"]
     for s in summaries:
         lines.append(
             f"| {s.label} | {s.docked}/{s.trials} | {_fmt(s.dock_time_mean_s)} / {_fmt(s.dock_time_max_s)} | "
             f"{_fmt(s.paper.get('dock_time_s'))} | {_fmt(s.peak_cone_violation_mean_deg)} / "
             f"{_fmt(s.peak_cone_violation_max_deg)} | {_fmt(s.paper.get('peak_cone_violation_deg'))} | "
             f"{_fmt(s.energy_mean)} | {_fmt(s.paper.get('energy'))} | {_fmt(s.energy_hover_dev_mean)} | "
-            f"{_fmt(s.min_clearance_m)} | {s.collisions} | {s.fallbacks} ({s.no_step_replans}) | "
+            f"{_fmt(s.min_clearance_m)} | {s.collisions} | {s.held}/{s.docked} | {s.fallbacks} ({s.no_step_replans}) | "
             f"{_fmt(s.solve_iter_median_ms)} |"
         )
     return "\n".join(lines) + "\n"

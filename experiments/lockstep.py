@@ -21,6 +21,7 @@ from offboard.app.mission import MissionPhase
 from offboard.planning.planner import Planner
 from offboard.app.run_log import RunLog
 from offboard.app.target_companion import TargetCompanion, TargetPublisher
+from offboard.app.target_flight import TargetMotionCommander
 from offboard.sharing.target_feed import TargetFeed
 from offboard.sharing.target_state import TargetStateValidator
 from offboard.link.vehicle_link import VehicleLink
@@ -123,7 +124,14 @@ class LockstepTrial:
         self.chaser_link = vehicle_link("chaser", cfg.vehicles.chaser.sysid)
         self.target_link = vehicle_link("target", cfg.vehicles.target.sysid)
         self.channel = LatestSampleChannel(clock)
-        self.target = TargetCompanion(self.target_link, TargetPublisher(cfg, "target", self.channel.put), clock=clock)
+        # A rigid target flies the scenario's motion with its own flight controller, commanded by its companion as
+        # against PX4 (in lockstep the chaser starts at its start pose, so the motion starts at once); a kinematic
+        # one is moved by the simulator.
+        motion = None
+        if sitl_cfg.vehicle("target").dynamics == "rigid" and cfg.scenario.target_motion != "stationary":
+            motion = TargetMotionCommander.for_config(cfg, self.target_link, ready=lambda: True)
+        self.target = TargetCompanion(self.target_link, TargetPublisher(cfg, "target", self.channel.put), clock=clock,
+                                      motion=motion, fly_when_found_airborne=motion is not None)
         validator = TargetStateValidator.for_config(cfg, "target")
         feed = TargetFeed(self.channel, validator, cfg.zenoh.max_sample_age_s)
         self.run_log = RunLog(None if run_dir is None else run_dir / "offboard" / "offboard.jsonl")

@@ -4,6 +4,13 @@ Definitions (all times SITL time; "the manoeuvre" = from the chaser's first OFFB
 end of the truth log when it never docked):
 
 - dock time: capture time minus the chaser's first OFFBOARD entry (the paper times the manoeuvre, not the boot).
+  A chaser on real PX4 (``autopilot = "px4"``) enters OFFBOARD in its preflight already, and its modes are on PX4's
+  own ports, not in the SITL's truth log: its manoeuvre starts at the companion's "mission start" event (the
+  first cycle that flies a plan, on the chaser's boot clock, moved to simulation time by its ``boot_offset_s``).
+- hold before the latch: how long, up to the capture, the chaser's interface had stayed continuously within
+  ``docking.eps_p`` of the target's (truth ``|dock_dp|``). The capture rule is instantaneous, so a chaser that
+  flies through the capture ball at a relative speed just under eps_v is captured with a hold of a few samples;
+  ``hold_before_capture_s >= 0.5`` separates a held docking point from a fly-through.
 - peak cone violation (paper, deg): with a = docking axis (unit; the approach direction) and
   r = p_chaser_interface - p_target_interface (truth ``dock_dp``), the approach angle is
   angle(-a, r); the violation is max(0, approach angle - cone half angle), maxed over the samples where the
@@ -17,7 +24,7 @@ end of the truth log when it never docked):
 - control energy, both forms, with u = (roll_cmd rad, pitch_cmd rad, a_cmd m/s^2) decoded from the
   SET_ATTITUDE_TARGET frames the SITL received (a_cmd = normalised thrust * max_thrust_per_mass), each held until
   the next (zero-order hold, as the SITL flies them) and integrated over the time the chaser is in OFFBOARD
-  during the manoeuvre:
+  during the manoeuvre (None for a chaser on PX4: its setpoints go to PX4, not through the SITL):
   ``energy`` = the paper's E = sum ||u||^2 dt; ``energy_hover_deviation`` = sum ||u - u_hover||^2 dt with
   u_hover = (0, 0, g). The paper's form is dominated by g^2 * duration; the second shows control effort.
 - obstacle clearance: min over the manoeuvre and over obstacles of |p_chaser - c| (centre to centre; the
@@ -42,6 +49,7 @@ from scipy.spatial.transform import Rotation
 
 from experiments.run_folder import PlanRecord, RunFolder, Truth
 from offboard.config import OffboardConfig
+from offboard.app.run_log import MISSION_START_EVENT
 from offboard.planning.plan_types import FallbackKind
 
 
@@ -79,11 +87,12 @@ class TrialMetrics:
     cone_active_from_s: float | None
     peak_cone_violation_deg: float
     cone_releases: int               # go-arounds: the planner released its latched cone before capture
-    energy: float                    # paper's E = sum ||u||^2 dt
-    energy_hover_deviation: float    # sum ||u - (0, 0, g)||^2 dt
+    energy: float | None             # paper's E = sum ||u||^2 dt (None: the SITL saw no setpoints, PX4)
+    energy_hover_deviation: float | None   # sum ||u - (0, 0, g)||^2 dt
     min_obstacle_distance_m: float | None    # chaser centre to obstacle centre
     min_obstacle_clearance_m: float | None   # ... minus the obstacle radius
     collisions: int
+    hold_before_capture_s: float | None   # the chaser's interface continuously within eps_p up to the latch
     peak_speed_mps: float
     nonfinite_samples: int           # truth samples left out because they held NaN/inf
     terminal_dp_m: float | None
@@ -200,6 +209,29 @@ def _outcome(truth: Truth, offboard_start: float | None) -> Outcome:
     return Outcome.TIMEOUT
 
 
+def mission_start_on_simulation_time(run: RunFolder, boot_offset_s: float) -> float | None:
+    """The chaser companion's "mission start" event (its boot clock), on simulation time; None without one."""
+    if run.offboard is None:
+        return None
+    for event in run.offboard.events:
+        if event.text == MISSION_START_EVENT and math.isfinite(event.time_s):
+            return event.time_s - boot_offset_s
+    return None
+
+
+def hold_before(t: np.ndarray, dp: np.ndarray, capture_s: float, eps_p: float) -> float:
+    """Length of the last unbroken run of samples with |dp| <= eps_p that reaches the capture instant."""
+    before = np.flatnonzero(t <= capture_s)
+    if len(before) == 0:
+        return 0.0
+    inside = np.linalg.norm(dp[before], axis=1) <= eps_p
+    if not inside[-1]:
+        return 0.0
+    outside = np.flatnonzero(~inside)
+    first = before[outside[-1] + 1] if len(outside) else before[0]
+    return float(capture_s - t[first])
+
+
 def _pct(values: np.ndarray, q: float) -> float | None:
     return float(np.percentile(values, q)) if len(values) else None
 
@@ -292,6 +324,9 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
     if len(t) == 0:
         raise ValueError(f"{run.path}: the truth log has no samples")
     offboard_start = truth.first_mode_entry("chaser", "OFFBOARD")
+    on_px4 = cfg.vehicles.chaser.autopilot == "px4"
+    if on_px4:
+        offboard_start = mission_start_on_simulation_time(run, cfg.vehicles.chaser.boot_offset_s)
     capture = truth.capture_time_s
     end = capture if capture is not None else float(t[-1])
     start = offboard_start if offboard_start is not None else float(t[0])
@@ -323,9 +358,11 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
     g = cfg.world.gravity
     times, u = commanded_inputs(truth, cfg.vehicles.chaser.max_thrust_per_mass)
     flying = mode_intervals(truth, "chaser", "OFFBOARD", end) if offboard_start is not None else []
-    energy = zoh_integral(times, np.sum(u * u, axis=1), flying)
-    dev = u - np.array([0.0, 0.0, g])
-    energy_dev = zoh_integral(times, np.sum(dev * dev, axis=1), flying)
+    energy = energy_dev = None
+    if not on_px4:
+        energy = zoh_integral(times, np.sum(u * u, axis=1), flying)
+        dev = u - np.array([0.0, 0.0, g])
+        energy_dev = zoh_integral(times, np.sum(dev * dev, axis=1), flying)
 
     min_dist = min_clear = None
     if cfg.world.obstacles:
@@ -358,6 +395,8 @@ def compute_metrics(run: RunFolder, cfg: OffboardConfig) -> TrialMetrics:
         min_obstacle_distance_m=min_dist,
         min_obstacle_clearance_m=min_clear,
         collisions=len(truth.collisions),
+        hold_before_capture_s=(hold_before(t[finite], truth.dock_dp[finite], capture, cfg.docking.eps_p)
+                               if capture is not None else None),
         peak_speed_mps=float(np.linalg.norm(truth.chaser.vel[window], axis=1).max()),
         nonfinite_samples=int(np.count_nonzero(~finite)),
         terminal_dp_m=terminal_dp,

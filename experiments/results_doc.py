@@ -167,8 +167,8 @@ def _pair(v: list[float], nd: int = 2) -> str:
 def case_table(res: CampaignResults) -> str:
     head = ("| case | docked | dock time (s) mean / max | paper | peak cone viol. (deg) mean / max | paper | "
             "min obstacle dist. (m) | collisions | E = sum u^2 dt | E hover-dev | paper E | peak speed (m/s) max | "
-            "terminal dp (m) / dv (m/s) max | solve/iter (ms) median / p95 | fallbacks |")
-    lines = [head, "|" + "---|" * 15]
+            "terminal dp (m) / dv (m/s) max | held 0.5 s within eps_p | solve/iter (ms) median / p95 | fallbacks |")
+    lines = [head, "|" + "---|" * 16]
     for c in res.cases:
         outcomes = Counter(r["outcome"] for r in c.rows if not r["docked"])
         docked = f"{c.docked}/{c.trials}" + ("".join(f", {n} {o}" for o, n in outcomes.items()) if outcomes else "")
@@ -180,9 +180,16 @@ def case_table(res: CampaignResults) -> str:
             f"{_f(_mean(c.values('energy', True)), 0)} | {_f(_mean(c.values('energy_hover_deviation', True)))} | "
             f"{_f(c.paper.get('energy'))} | {_f(_max(c.values('peak_speed_mps')))} | "
             f"{_f(_max(c.values('terminal_dp_m', True)), 3)} / {_f(_max(c.values('terminal_dv_mps', True)), 3)} | "
-            f"{_f(_mean(solve_med), 1)} / {_f(_max(solve_p95), 1)} | {int(sum(c.values('planner_fallbacks')))} |"
+            f"{_held(c)} | {_f(_mean(solve_med), 1)} / {_f(_max(solve_p95), 1)} | {int(sum(c.values('planner_fallbacks')))} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _held(c: CaseRows) -> str:
+    """Docked trials that held the docking point (experiments/metrics.py: hold before the latch >= 0.5 s)."""
+    if not any("hold_before_capture_s" in r for r in c.rows):
+        return "-"
+    return f"{sum(1 for v in c.values('hold_before_capture_s', True) if v >= 0.5)}/{c.docked}"
 
 
 # ---- goals -----------------------------------------------------------------------------------------------------

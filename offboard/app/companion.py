@@ -25,7 +25,7 @@ from offboard.link.frames import ThrustMap, attitude_from_tilt, thrust_accel_wor
 from offboard.app.mission import Mission, MissionInputs, MissionPhase, MissionSettings
 from offboard.app.preflight import Preflight, PreflightSettings
 from offboard.planning.planner import ChaserEstimate, Phase, Plan, Planner, PlannerInputError, TargetPrediction
-from offboard.app.run_log import RunLog
+from offboard.app.run_log import MISSION_START_EVENT, RunLog
 from offboard.app.sim_time_logging import VehicleClock
 from offboard.sharing.target_feed import TargetFeed
 from offboard.link.session import VehicleSession
@@ -216,6 +216,7 @@ class ChaserCompanion:
         phase = self.mission.update(self._mission_inputs(t))
         if self.mission_start_s is None and phase.flying_plan:
             self.mission_start_s = t
+            self.run_log.write("event", t=t, text=MISSION_START_EVENT)
         if phase is MissionPhase.CAPTURED:
             self._on_captured()
             return

@@ -13,6 +13,9 @@ from typing import IO, Any
 
 import numpy as np
 
+# Event texts analysis reads back (experiments/metrics.py): the first cycle that flies a plan, on the vehicle clock.
+MISSION_START_EVENT = "mission start"
+
 
 def _plain(value: Any) -> Any:
     if isinstance(value, np.ndarray):

@@ -98,7 +98,7 @@ class TargetCompanion:
 
     def __init__(self, link: VehicleLink, publisher: TargetPublisher,
                  clock: Callable[[], float] = time.monotonic, preflight: Preflight | None = None,
-                 motion: TargetMotionCommander | None = None) -> None:
+                 motion: TargetMotionCommander | None = None, fly_when_found_airborne: bool = False) -> None:
         self.link = link
         self.publisher = publisher
         self.session = VehicleSession.for_config(publisher.cfg, link, STREAMS_HZ, clock=clock)
@@ -107,6 +107,10 @@ class TargetCompanion:
         self.preflight = preflight or Preflight(
             link, PreflightSettings.for_vehicle(cfg, publisher.name), place=self.session.place)
         self.motion = motion
+        # A vehicle found airborne is someone's to fly (a kinematic target moved by the simulator, a user's hover):
+        # its motion is flown only if it flew up itself, unless the caller owns the vehicle (the lockstep trial's
+        # rigid target, which starts in the air at its start pose).
+        self.fly_when_found_airborne = fly_when_found_airborne
 
     def step(self) -> None:
         newest: LocalPosition | None = None
@@ -119,7 +123,8 @@ class TargetCompanion:
                 self.publisher.handle(item)
         if not self.preflight.done:
             self.preflight.update(newest)
-        elif self.motion is not None and self.preflight.flew and newest is not None:
+        elif (self.motion is not None and (self.preflight.flew or self.fly_when_found_airborne)
+              and newest is not None):
             self.motion.step(newest, self.preflight)
 
 

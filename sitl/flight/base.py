@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-__all__ = ["FlightController", "FlightControllerFailure", "FlightEvent", "OffboardSetpoint"]
+__all__ = ["FlightController", "FlightControllerFailure", "FlightEvent", "OffboardSetpoint", "PositionSetpoint"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,17 @@ class OffboardSetpoint:
     @property
     def is_rates(self) -> bool:
         return self.rates_flu is not None
+
+
+@dataclass(frozen=True)
+class PositionSetpoint:
+    """SET_POSITION_TARGET_LOCAL_NED as accepted (PX4's offboard position control), in the world frame ENU:
+    a position with an optional velocity feed-forward and heading, flown by the position controller."""
+
+    position_enu: tuple[float, float, float]
+    velocity_enu: tuple[float, float, float]        # feed-forward; zeros when the frame did not set it
+    yaw_enu: float | None                           # heading (ENU, rad from east); None keeps the current one
+    type_mask: int                                  # as SET_POSITION_TARGET_LOCAL_NED carried it
 
 
 class FlightController(Protocol):

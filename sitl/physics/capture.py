@@ -1,8 +1,9 @@
 """Capture latch and collision accounting, checked every physics step.
 
 Capture: chaser interface vs target interface (sites ``chaser_interface`` / ``target_interface``); when
-|dp| <= eps_p and |relative velocity| <= eps_v the ``capture_weld`` equality is given the current relative pose
-and switched on, so the vehicles move together from then on.
+|dp| <= eps_p and |relative velocity| <= eps_v (and has been, unbroken, for ``docking.capture_dwell_s``; 0 by
+default, the paper's rule) the ``capture_weld`` equality is given the current relative pose and switched on, so the
+vehicles move together from then on.
 
 Collisions: before capture, any contact between chaser and target geoms (the interfaces are sites, not geoms,
 so every such contact is outside them), and either vehicle touching an obstacle, or the ground unless it is
@@ -62,6 +63,8 @@ class CaptureMonitor:
     def __init__(self, cfg: SitlConfig, physics: Physics) -> None:
         self._eps_p = cfg.docking.eps_p
         self._eps_v = cfg.docking.eps_v
+        self._dwell = cfg.docking.capture_dwell_s
+        self._rule_met_since: float | None = None   # start of the unbroken run of steps meeting the rule
         self._r_c = interface_offset(cfg, "chaser")
         self._r_t = interface_offset(cfg, "target")
         # quick reject: origins further apart than this cannot have interfaces within eps_p
@@ -88,16 +91,22 @@ class CaptureMonitor:
             return False
         dx, dy, dz = pc[0] - pt[0], pc[1] - pt[1], pc[2] - pt[2]
         if dx * dx + dy * dy + dz * dz > self._reject * self._reject:
+            self._rule_met_since = None
             return False
         ic, ivc, it, ivt = self.interface_states(pc, vc, qc, wc, pt, vt, qt, wt)
         dp = math.dist(ic, it)
         dv = math.dist(ivc, ivt)
         self.last_dp, self.last_dv = dp, dv
-        if dp <= self._eps_p and dv <= self._eps_v:
-            self.captured = True
-            self.capture_time_s = time_s
-            return True
-        return False
+        if dp > self._eps_p or dv > self._eps_v:
+            self._rule_met_since = None
+            return False
+        if self._rule_met_since is None:
+            self._rule_met_since = time_s
+        if time_s - self._rule_met_since < self._dwell - 1e-9:
+            return False
+        self.captured = True
+        self.capture_time_s = time_s
+        return True
 
     def latch(self, physics: Physics, pc, qc, pt, qt) -> None:
         """Weld the target to the chaser at their current relative pose (body2 pose in body1's frame)."""

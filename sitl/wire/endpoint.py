@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 
-from sitl.flight.base import OffboardSetpoint
+from sitl.flight.base import OffboardSetpoint, PositionSetpoint
 from sitl.flight.emulated.commander import CommandResult, FlightMode, mode_from_px4
 from sitl.physics.truth import VehicleTruth
 from sitl.wire import frames
@@ -44,6 +44,11 @@ TYPE_MASK_PITCH_RATE_IGNORE = M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
 TYPE_MASK_YAW_RATE_IGNORE = M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
 TYPE_MASK_THROTTLE_IGNORE = M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE
 TYPE_MASK_ATTITUDE_IGNORE = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+POS_MASK_POSITION_IGNORE = (M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                            | M.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+POS_MASK_VELOCITY_IGNORE = (M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                            | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
+POS_MASK_YAW_IGNORE = M.POSITION_TARGET_TYPEMASK_YAW_IGNORE
 FORCE_MAGIC = 21196  # PX4's "force" value for MAV_CMD_COMPONENT_ARM_DISARM param2 (not in the dialect)
 
 
@@ -90,6 +95,7 @@ class VehicleEndpoint:
         self._params = dict(settings.params)
         self._handlers: dict[str, Callable[[MavlinkLink, MAVLinkMessage, float], None]] = {
             "SET_ATTITUDE_TARGET": self._on_set_attitude_target,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_set_position_target_local_ned,
             "COMMAND_LONG": self._on_command_long,
             "COMMAND_INT": self._on_command_int,
             "PARAM_REQUEST_LIST": self._on_param_request_list,
@@ -191,6 +197,32 @@ class VehicleEndpoint:
         )
         # PX4 publishes offboard_control_mode only for an attitude or a body-rate setpoint
         self.fc.offboard_setpoint(now_s, sp, proof_of_life=thrust_given and (attitude_given or rates_given))
+
+    def _on_set_position_target_local_ned(self, link: MavlinkLink, msg: MAVLinkMessage, now_s: float) -> None:
+        """PX4's offboard position control, the part a companion flying a path uses: a position in MAV_FRAME_LOCAL_NED
+        about the vehicle's own origin, an optional velocity feed-forward and heading. Other frames and
+        velocity- or acceleration-only setpoints are not emulated: rejected and counted."""
+        if not self._for_me(msg.target_system, msg.target_component):
+            link.counters.rx_rejected += 1
+            return
+        mask = int(msg.type_mask)
+        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED or mask & POS_MASK_POSITION_IGNORE:
+            log.debug("%s: SET_POSITION_TARGET_LOCAL_NED frame %d mask %#x not emulated", self.identity.name,
+                      msg.coordinate_frame, mask)
+            link.counters.rx_rejected += 1
+            return
+        pos_ned = (float(msg.x), float(msg.y), float(msg.z))
+        vel_ned = (0.0, 0.0, 0.0) if mask & POS_MASK_VELOCITY_IGNORE else (float(msg.vx), float(msg.vy), float(msg.vz))
+        yaw_ned = None if mask & POS_MASK_YAW_IGNORE else float(msg.yaw)
+        if not all(math.isfinite(v) for v in (*pos_ned, *vel_ned)) or (yaw_ned is not None
+                                                                       and not math.isfinite(yaw_ned)):
+            link.counters.rx_rejected += 1
+            return
+        p_enu, v_enu = self.time_place.world_from_local_ned(pos_ned, vel_ned)
+        yaw_enu = None if yaw_ned is None else math.pi / 2.0 - yaw_ned
+        self.world.record_command(self.identity.name, "set_position_target",
+                                  (*pos_ned, *vel_ned, math.nan if yaw_ned is None else yaw_ned, float(mask)))
+        self.fc.offboard_position(now_s, PositionSetpoint(tuple(p_enu), tuple(v_enu), yaw_enu, mask))
 
     def _on_command_long(self, link: MavlinkLink, msg: MAVLinkMessage, now_s: float) -> None:
         params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]

@@ -118,6 +118,17 @@ class VehicleTimePlace:
         ve, vn, vu = pymap3d.uvw2enu(u, vv, w, o.lat_deg, o.lon_deg)
         return np.array([n, e, d], dtype=float), np.array([vn, ve, -vu], dtype=float)
 
+    def world_from_local_ned(self, position_ned, velocity_ned) -> tuple[np.ndarray, np.ndarray]:
+        """The inverse of :meth:`local_ned`: a local NED setpoint about this vehicle's origin -> world ENU."""
+        m, o = self.mission_origin, self.origin
+        n, e, d = (float(x) for x in position_ned)
+        vn, ve, vd = (float(x) for x in velocity_ned)
+        x, y, z = pymap3d.ned2ecef(n, e, d, o.lat_deg, o.lon_deg, o.alt_m)
+        pe, pn, pu = pymap3d.ecef2enu(x, y, z, m.lat_deg, m.lon_deg, m.alt_m)
+        u, vv, w = pymap3d.enu2uvw(ve, vn, -vd, o.lat_deg, o.lon_deg)
+        we, wn, wu = pymap3d.uvw2enu(u, vv, w, m.lat_deg, m.lon_deg)
+        return np.array([pe, pn, pu], dtype=float), np.array([we, wn, wu], dtype=float)
+
     def geodetic(self, position_world: np.ndarray) -> GeodeticPoint:
         """World ENU -> WGS84 (GLOBAL_POSITION_INT, GPS_RAW_INT)."""
         return self._geodetic(np.asarray(position_world, dtype=float))

@@ -22,7 +22,7 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from sitl.config import SitlConfig
-from sitl.flight.base import OffboardSetpoint
+from sitl.flight.base import OffboardSetpoint, PositionSetpoint
 from sitl.flight.emulated.attitude_controller import AttitudeController
 from sitl.flight.emulated.commander import (ArmingChanged, Commander, CommanderEvent, CommanderParams, CommandResult,
                                             FlightMode, ModeChanged)
@@ -42,6 +42,7 @@ class _Loop(Enum):
     ATTITUDE = "attitude"  # offboard attitude + thrust
     RATES = "rates"        # offboard body rates + thrust
     HOLD = "hold"          # position hold
+    POSITION = "position"  # offboard position (+ velocity feed-forward) through the position controller
     LAND = "land"          # descend at the land speed, then motors off
 
 
@@ -60,6 +61,8 @@ class _Loops(Protocol):
     loop: _Loop
 
     def fly(self, sp: OffboardSetpoint) -> None: ...
+
+    def fly_position(self, sp: PositionSetpoint) -> None: ...
 
     def hold(self, position: Sequence[float] | None = None) -> None: ...
 
@@ -94,6 +97,8 @@ class RotorLoops:
         self.armed = True
         self.loop = _Loop.HOLD
         self.sp: OffboardSetpoint | None = None
+        self.psp: PositionSetpoint | None = None
+        self.position_output: tuple[tuple[float, float, float, float], float] | None = None  # last q_sp, thrust
         self.hold_pos = tuple(float(x) for x in cfg.scenario.chaser_start)
         body.controller = self
 
@@ -103,6 +108,12 @@ class RotorLoops:
             self.att.reset()
         self.loop = _Loop.RATES if sp.is_rates else _Loop.ATTITUDE
         self.sp = sp
+
+    def fly_position(self, sp: PositionSetpoint) -> None:
+        if self.loop is not _Loop.POSITION:
+            self.pos.reset()
+            self.loop = _Loop.POSITION
+        self.psp = sp
 
     def hold(self, position: Sequence[float] | None = None) -> None:
         self.hold_pos = tuple(self._body.p) if position is None else tuple(float(x) for x in position)
@@ -136,6 +147,11 @@ class RotorLoops:
         else:
             if loop is _Loop.ATTITUDE:
                 q_sp, thrust = self.sp.q_enu_flu, self.sp.thrust
+            elif loop is _Loop.POSITION:
+                psp = self.psp
+                yaw = self.yaw if psp.yaw_enu is None else psp.yaw_enu
+                q_sp, thrust = self.pos.update(body.p, body.v, psp.position_enu, yaw, v_ff=psp.velocity_enu)
+                self.position_output = (q_sp, thrust)
             else:
                 q_sp, thrust = self.pos.update(body.p, body.v, self.hold_pos, self.yaw, descend=loop is _Loop.LAND)
             tx, ty, tz = self.att.update(body.q, body.w, q_sp, integrate=integrate)
@@ -165,6 +181,9 @@ class MotionSourceLoops:
 
     def fly(self, sp: OffboardSetpoint) -> None:
         self.loop = _Loop.RATES if sp.is_rates else _Loop.ATTITUDE
+
+    def fly_position(self, sp: PositionSetpoint) -> None:
+        self.loop = _Loop.POSITION   # a motion source follows its own path
 
     def hold(self, position: Sequence[float] | None = None) -> None:
         self.loop = _Loop.HOLD
@@ -197,6 +216,7 @@ class EmulatedFlightController:
         self.commander = Commander(params, armed=True, mode=FlightMode.HOLD)
         self._loops = loops
         self._setpoint: OffboardSetpoint | None = None
+        self._position_setpoint: PositionSetpoint | None = None   # set when the latest setpoint was a position
         self._events: list[CommanderEvent] = []
         # boot armed in Hold where the world placed the vehicle
         loops.hold()
@@ -220,8 +240,18 @@ class EmulatedFlightController:
 
     @property
     def setpoint(self) -> OffboardSetpoint | None:
-        """The latest accepted offboard setpoint (kept across mode changes, as PX4 keeps its last one)."""
+        """The latest accepted offboard attitude setpoint (kept across mode changes, as PX4 keeps its last one);
+        while a position setpoint is flown, the attitude and thrust its position controller commands (PX4's
+        ATTITUDE_TARGET then reports the position controller's output too)."""
+        if self._position_setpoint is not None:
+            out = getattr(self._loops, "position_output", None)
+            if out is not None:
+                return OffboardSetpoint(out[0], out[1], 7)   # ATTITUDE_TARGET: attitude + thrust, body rates ignored
         return self._setpoint
+
+    @property
+    def position_setpoint(self) -> PositionSetpoint | None:
+        return self._position_setpoint
 
     @property
     def flying_offboard(self) -> bool:
@@ -248,8 +278,22 @@ class EmulatedFlightController:
                 rates = (float(arr[0]), float(arr[1]), float(arr[2]))
             self._setpoint = OffboardSetpoint(_unit_quaternion(sp.q_enu_flu), min(max(thrust, 0.0), 1.0),
                                               int(sp.type_mask), rates)
+            self._position_setpoint = None
         if proof_of_life:
             self.commander.note_proof_of_life(now_s)
+        self._fly_setpoint()
+
+    def offboard_position(self, now_s: float, sp: PositionSetpoint) -> None:
+        """Store a position setpoint (proof of offboard life, as PX4's offboard_control_mode position), fly it if in
+        OFFBOARD. Bad values raise ValueError (the wire has validated them; a direct caller may not have)."""
+        vals = np.asarray((*sp.position_enu, *sp.velocity_enu), dtype=float)
+        if vals.shape != (6,) or not np.all(np.isfinite(vals)) or (sp.yaw_enu is not None
+                                                                   and not math.isfinite(sp.yaw_enu)):
+            raise ValueError("a position setpoint must be finite (ENU m, m/s, rad)")
+        self._position_setpoint = PositionSetpoint(
+            tuple(float(x) for x in vals[:3]), tuple(float(x) for x in vals[3:]),
+            None if sp.yaw_enu is None else float(sp.yaw_enu), int(sp.type_mask))
+        self.commander.note_proof_of_life(now_s)
         self._fly_setpoint()
 
     def request_mode(self, now_s: float, mode: FlightMode | None) -> CommandResult:
@@ -303,7 +347,11 @@ class EmulatedFlightController:
 
     # ---- the commander's decisions, applied to the loops ----------------------------------------------
     def _fly_setpoint(self) -> None:
-        if self._setpoint is not None and self.flying_offboard:
+        if not self.flying_offboard:
+            return
+        if self._position_setpoint is not None:
+            self._loops.fly_position(self._position_setpoint)
+        elif self._setpoint is not None:
             self._loops.fly(self._setpoint)
 
     def _apply_commander(self) -> None:

@@ -67,11 +67,15 @@ class PositionController:
     def reset(self) -> None:
         self._ix = self._iy = self._iz = 0.0
 
-    def update(self, p, v, p_sp, yaw: float, descend: bool = False) -> tuple[tuple[float, float, float, float], float]:
-        """(q_sp, thrust_norm) that holds ``p_sp`` (or, with ``descend``, its x/y while sinking at land speed)."""
+    def update(self, p, v, p_sp, yaw: float, descend: bool = False,
+               v_ff: tuple[float, float, float] | None = None) -> tuple[tuple[float, float, float, float], float]:
+        """(q_sp, thrust_norm) that holds ``p_sp`` (or, with ``descend``, its x/y while sinking at land speed);
+        ``v_ff``: a velocity feed-forward added to the position loop's output before the limits (as PX4's)."""
         kp, kv, ki = self._kp, self._kv, self._ki
         vx = kp[0] * (p_sp[0] - p[0])
         vy = kp[1] * (p_sp[1] - p[1])
+        if v_ff is not None:
+            vx, vy = vx + v_ff[0], vy + v_ff[1]
         sp2, vmax = vx * vx + vy * vy, self._vmax_xy
         if sp2 > vmax * vmax:
             k = vmax / math.sqrt(sp2)
@@ -80,6 +84,8 @@ class PositionController:
             vz = -self._land_speed
         else:
             vz, m = kp[2] * (p_sp[2] - p[2]), self._vmax_z
+            if v_ff is not None:
+                vz += v_ff[2]
             vz = vz if -m <= vz <= m else (m if vz > 0.0 else -m)
         ex, ey, ez = vx - v[0], vy - v[1], vz - v[2]
         dt, m = self._dt, self._ilim
