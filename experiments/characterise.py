@@ -48,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m experiments.characterise", description=__doc__)
     parser.add_argument("--config", type=Path, default=REPO / "configs" / "paper.toml")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-truth", action="store_true", help="skip the truth-based reference fit")
     args = parser.parse_args(argv)
     ident = characterise_lockstep(args.config, args.seed)
     rp, t, rpd, td = ident.tau_rp, ident.tau_t, ident.tau_rp_dead_time, ident.tau_t_dead_time
@@ -55,6 +56,14 @@ def main(argv: list[str] | None = None) -> int:
           f"tau_t {t.tau:.4f} s (RMS {t.rms:.3f} m/s), hover thrust {ident.hover_thrust:.4f}")
     print(f"  with a dead time: tau_rp {rpd.tau:.4f} s + {rpd.delay * 1e3:.0f} ms, "
           f"tau_t {td.tau:.4f} s + {td.delay * 1e3:.0f} ms")
+    if not args.no_truth:
+        from sitl.tools.characterise import _quiet_config, characterise
+
+        ref = characterise(_quiet_config(args.config))
+        print(f"truth reference (sitl.tools.characterise, physics rate, commands applied at once): tau_rp "
+              f"{ref.tau_rp.tau:.4f} s, tau_t {ref.tau_t.tau:.4f} s; telemetry-only / truth: tau_rp "
+              f"{rp.tau / ref.tau_rp.tau:.3f}, tau_t {t.tau / ref.tau_t.tau:.3f} (first order), "
+              f"{td.tau / ref.tau_t.tau:.3f} (behind its dead time)")
     cfg = load_offboard_config(args.config)
     print(f"config: tau_rp {cfg.planner.tau_rp:.4f} s, tau_t {cfg.planner.tau_t:.4f} s, "
           f"hover {cfg.vehicles.chaser.hover_thrust:.4f}")

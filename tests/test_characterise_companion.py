@@ -37,3 +37,14 @@ def test_the_overlay_is_a_config_the_companion_loads(ident, tmp_path):
     assert cfg.planner.tau_rp == pytest.approx(round(ident.tau_rp.tau, 4))
     assert cfg.vehicles.chaser.hover_thrust == pytest.approx(round(ident.hover_thrust, 4))
     assert "extends" in tomllib.loads(path.read_text())
+
+
+def test_the_thrust_lag_behind_its_dead_time_and_the_air_drag_are_recovered_from_clean_telemetry():
+    # Noise-free telemetry, no wind: the velocity ramp's lag and curvature are the plant's. A fit without the drag
+    # term read 0.013 s here for the 0.0216 s lag (the drag's bend taken for a faster response).
+    ident = characterise_lockstep(
+        PAPER, 0, overrides={"sitl": {"velocity_noise_std": 0.0, "position_noise_std": 0.0}, "wind": {"sigma": 0.0}})
+    cfg = load_offboard_config(PAPER)
+    assert ident.tau_t_dead_time.tau == pytest.approx(cfg.planner.tau_t, rel=0.05)
+    assert 0.0 < ident.tau_t_dead_time.delay < 0.01            # the companion's loop: a few ms of transport
+    assert ident.vertical_drag_per_mass == pytest.approx(0.25, rel=0.2)     # [wind] drag_per_mass of the plant

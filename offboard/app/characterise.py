@@ -29,9 +29,10 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
+from offboard.app.preflight import Preflight, PreflightSettings
 from offboard.link.frames import attitude_from_tilt, tilt_from_attitude
 from offboard.link.session import VehicleSession
-from offboard.link.telemetry import Attitude, LinkEvent, LocalPosition
+from offboard.link.telemetry import Attitude, LinkEvent, LocalPosition, VehicleRestart
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +42,9 @@ __all__ = ["CharacteriseSettings", "Characteriser", "Identification", "LagFit", 
 @dataclass(frozen=True)
 class CharacteriseSettings:
     angle_steps_deg: tuple[float, ...] = (5.0, -5.0, 10.0, -10.0)
-    thrust_steps: tuple[float, ...] = (0.1, -0.1, 0.15, -0.1)   # normalised thrust around the measured hover
+    # normalised thrust around the measured hover: eight, alternating, so the 20 ms lag stands out of 0.02 m/s of
+    # velocity noise (four steps of 0.1-0.15 gave tau_t 0.013-0.019 s for a 0.0216 s lag, drag not yet fitted)
+    thrust_steps: tuple[float, ...] = (0.15, -0.15) * 4
     thrust_pre_s: float = 0.3       # open-loop hover before each thrust step (a steady start to fit from)
     hover_s: float = 4.0            # the first hold (the hover thrust is its mean over the last half)
     recover_s: float = 1.5          # hold after each step
@@ -92,6 +95,7 @@ class Identification:
     tau_t_dead_time: LagFit
     hover_thrust: float
     max_thrust_per_mass: float
+    vertical_drag_per_mass: float = math.nan   # the thrust fit's linear drag (1/s): the air's, as the vehicle feels it
 
 
 @dataclass
@@ -131,6 +135,7 @@ class Characteriser:
         self._last_p: np.ndarray | None = None
         self._last_v: np.ndarray | None = None
         self._last_tilt = (0.0, 0.0)
+        self.vertical_drag_per_mass = math.nan   # the thrust fit's linear drag, 1/s (a by-product)
 
     # ---- inputs -------------------------------------------------------------------------------------------
     def feed(self, item: object) -> None:
@@ -237,9 +242,11 @@ class Characteriser:
         angle = [s for s in self._steps if s.kind is Segment.ANGLE]
         thrust = [s for s in self._steps if s.kind is Segment.THRUST and s.value != 0.0]
         a_per_thrust = self.s.gravity / self._hover
-        return Identification(self._fit_angle(angle, False), self._fit_thrust(thrust, a_per_thrust, False),
+        first_order = self._fit_thrust(thrust, a_per_thrust, False)
+        drag = self.vertical_drag_per_mass
+        return Identification(self._fit_angle(angle, False), first_order,
                               self._fit_angle(angle, True), self._fit_thrust(thrust, a_per_thrust, True),
-                              self._hover, a_per_thrust)
+                              self._hover, a_per_thrust, drag)
 
     def _command_before(self, t: float) -> float:
         times = np.asarray(self._sent.t)
@@ -261,32 +268,45 @@ class Characteriser:
         return _solve(residuals, data, [0.1, 0.02] if dead_time else [0.1], scale=lambda x: x[3] - x[2])
 
     def _fit_thrust(self, steps: list[_Step], a_per_thrust: float, dead_time: bool) -> LagFit:
-        """Vertical velocity from the open-loop hover before each step (``thrust_pre_s``) to its end: a straight
-        line (the hover estimate's small error) plus the step's integrated first-order response; the line's two
-        coefficients are fitted per step with the lag."""
+        """Vertical velocity from the open-loop hover before each step (``thrust_pre_s``) to its end, as
+        v' = c + da L(t) - k v: a constant acceleration c per step (the hover estimate's small error), the step
+        da through the first-order lag L (behind a dead time), and a linear drag k shared by all steps. The drag is
+        fitted, not assumed: left out, it bends the velocity ramp and the lag comes out low (0.013-0.019 s against
+        0.0216 s on this SITL, whose air drags at 0.25 /s). Per step v(0) and c are fitted with the lag."""
         data = []
         for st in steps:
             t, v = self._vel.window(st.start_s - self.s.thrust_pre_s + 0.05, st.start_s + st.duration_s)
             # the step's size against the command actually flown just before it
             step = (self._hover + st.value) - self._command_before(st.start_s)
             data.append((t - st.start_s, v[:, 2], step * a_per_thrust))
-        k = 2 if dead_time else 1
+        k = 3 if dead_time else 2          # tau, (delay), drag, then (v0, c) per step
 
         def residuals(p: np.ndarray) -> np.ndarray:
             tau, d = (p[0], p[1]) if dead_time else (p[0], 0.0)
+            drag = p[k - 1]
             out = []
             for i, (tt, vz, da) in enumerate(data):
-                v0, a0 = p[k + 2 * i], p[k + 2 * i + 1]
+                v0, c = p[k + 2 * i], p[k + 2 * i + 1]
                 s = np.maximum(tt - d, 0.0)
-                out.append(vz - (v0 + a0 * tt + da * (s - tau * (1.0 - np.exp(-s / tau)))))
+                lag = np.exp(-s / tau)
+                if drag > 1e-9:
+                    decay = np.exp(-drag * tt)
+                    free = v0 * decay + c * (1.0 - decay) / drag
+                    ks = np.exp(-drag * s)
+                    forced = (1.0 - ks) / drag - (lag - ks) / (drag - 1.0 / tau)
+                else:
+                    free, forced = v0 + c * tt, s - tau * (1.0 - lag)
+                out.append(vz - (free + da * forced))
             return np.concatenate(out)
-        x0 = ([0.05, 0.01] if dead_time else [0.05]) + [0.0, 0.0] * len(data)
-        lo = ([1e-3, 0.0] if dead_time else [1e-3]) + [-np.inf, -np.inf] * len(data)
-        hi = ([1.0, 0.25] if dead_time else [1.0]) + [np.inf, np.inf] * len(data)
+        head = [0.05, 0.01] if dead_time else [0.05]
+        x0 = head + [0.1] + [0.0, 0.0] * len(data)
+        lo = ([1e-3, 0.0] if dead_time else [1e-3]) + [0.0] + [-np.inf, -np.inf] * len(data)
+        hi = ([1.0, 0.25] if dead_time else [1.0]) + [5.0] + [np.inf, np.inf] * len(data)
         sol = least_squares(residuals, x0=x0, bounds=(lo, hi))
         r = residuals(sol.x)
         rms = float(np.sqrt(np.mean(r ** 2))) if r.size else math.nan
         ref = float(np.sqrt(np.mean([(da * tt[-1]) ** 2 for tt, _, da in data if len(tt)]))) if data else math.nan
+        self.vertical_drag_per_mass = float(sol.x[k - 1])
         return LagFit(float(sol.x[0]), float(sol.x[1]) if dead_time else 0.0, rms,
                       rms / ref if ref > 0 else math.nan, int(r.size))
 
@@ -317,7 +337,8 @@ def write_overlay(path: Path, base_config: Path, ident: Identification, vehicle:
         f"tau_rp = {rp.tau:.4f}                   # first-order fit RMS {math.degrees(rp.rms):.2f} deg "
         f"({rp.rms_rel * 100:.1f} % of step); with a dead time: {rpd.tau:.4f} s + {rpd.delay * 1e3:.0f} ms\n"
         f"tau_t = {t.tau:.4f}                    # first-order fit RMS {t.rms:.3f} m/s "
-        f"({t.rms_rel * 100:.1f} %); with a dead time: {td.tau:.4f} s + {td.delay * 1e3:.0f} ms\n\n"
+        f"({t.rms_rel * 100:.1f} %); with a dead time: {td.tau:.4f} s + {td.delay * 1e3:.0f} ms; "
+        f"vertical drag {ident.vertical_drag_per_mass:.3f} /s\n\n"
         f"[vehicles.{vehicle}]\nhover_thrust = {ident.hover_thrust:.4f}\n"
         f"max_thrust_per_mass = {ident.max_thrust_per_mass:.4f}\n"
     )
@@ -334,21 +355,35 @@ class CharacteriseRun:
     and the :class:`Characteriser`. Non-blocking :meth:`step`, driven by a real-time loop (:func:`run_on_link`) or
     by the lockstep runner; must not own the link's lifetime."""
 
-    def __init__(self, link, settings: CharacteriseSettings, clock) -> None:  # noqa: ANN001
+    def __init__(self, link, settings: CharacteriseSettings, clock,  # noqa: ANN001
+                 preflight: PreflightSettings | None = None) -> None:
+        """``preflight``: where to fly a vehicle found disarmed on the ground (PX4 boots there) before the steps,
+        with the autopilot's own modes (arm, takeoff, OFFBOARD position, Hold); None characterises in place."""
         self.link = link
         self.session = VehicleSession(link, STREAMS_HZ, clock)
+        self.preflight = None if preflight is None else Preflight(link, preflight, place=self.session.place)
         self.char = Characteriser(settings)
         self.t: float | None = None     # vehicle time of the newest telemetry
         self.finished = False
 
     def step(self) -> bool:
         """Read the link, send the next setpoint; True once done or aborted (the vehicle is then asked to Hold)."""
+        newest: LocalPosition | None = None
+        flying_up = self.preflight is not None and not self.preflight.done
         for item in self.session.step():
-            self.char.feed(item)
+            if isinstance(item, VehicleRestart) and self.preflight is not None:
+                self.preflight.reset()
+            if isinstance(item, LocalPosition):
+                newest = item if self.preflight is None else self.preflight.to_world(item)
+            if not flying_up:            # what the preflight flies is not a step response
+                self.char.feed(item)
             if isinstance(item, (LocalPosition, Attitude)):
                 self.t = item.time_boot_s if self.t is None else max(self.t, item.time_boot_s)
             elif isinstance(item, LinkEvent) and not item.connected and self.char.running:
                 self.char.abort("link lost")
+        if flying_up:
+            self.preflight.update(newest)
+            return False
         ch = self.char
         if self.finished or self.t is None or not ch.ready:
             return self.finished
@@ -371,11 +406,11 @@ class CharacteriseRun:
 
 
 def run_on_link(link, settings: CharacteriseSettings, stop, timeout_s: float = 120.0,  # noqa: ANN001
-                period_s: float = 0.02) -> Characteriser:
+                period_s: float = 0.02, preflight: PreflightSettings | None = None) -> Characteriser:
     """Real time: step every ``period_s`` of wall time until done, aborted, stopped or timed out."""
     import time
 
-    run = CharacteriseRun(link, settings, time.monotonic)
+    run = CharacteriseRun(link, settings, time.monotonic, preflight)
     deadline = time.monotonic() + timeout_s
     while not run.step():
         if stop.is_set() or time.monotonic() > deadline:

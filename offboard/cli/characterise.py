@@ -31,13 +31,16 @@ def main(argv: list[str] | None = None) -> int:
     args, cfg = started.args, started.cfg
 
     from offboard.app.characterise import CharacteriseSettings, run_on_link, write_overlay
+    from offboard.app.preflight import PreflightSettings
     from offboard.link.vehicle_link import VehicleLink
 
     v = getattr(cfg.vehicles, args.vehicle)
     settings = CharacteriseSettings(hover_guess=v.hover_thrust, gravity=cfg.world.gravity)
     with VehicleLink(args.connection, cfg.link.source_system, cfg.link.source_component, v.sysid,
                      signing_key=cfg.link.signing_key) as link:
-        char = run_on_link(link, settings, started.stop, timeout_s=args.timeout)
+        # A vehicle found disarmed on the ground (PX4 boots there) is first flown to the scenario's start pose.
+        char = run_on_link(link, settings, started.stop, timeout_s=args.timeout,
+                           preflight=PreflightSettings.for_vehicle(cfg, args.vehicle))
     if char.reason:
         emit("RESULT", {"ok": False, "reason": char.reason})
         return 1
@@ -48,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
         "tau_rp_s": ident.tau_rp.tau, "tau_rp_delay_s": ident.tau_rp.delay,
         "tau_rp_rms_deg": math.degrees(ident.tau_rp.rms), "tau_t_s": ident.tau_t.tau,
         "tau_t_delay_s": ident.tau_t.delay, "tau_t_rms_mps": ident.tau_t.rms,
+        "tau_t_behind_dead_time_s": ident.tau_t_dead_time.tau, "tau_t_dead_time_s": ident.tau_t_dead_time.delay,
+        "vertical_drag_per_mass": ident.vertical_drag_per_mass,
     }
     emit("RESULT", result)
     print(json.dumps(result, indent=2))

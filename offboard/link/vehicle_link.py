@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import Counter
 import os
 import time
 from collections.abc import Callable, Mapping
@@ -229,6 +230,8 @@ class VehicleLink:
             self._mav.signing.link_id = 0
             self._mav.signing.timestamp = int(max(0.0, time.time() - 1420070400) * 100_000)  # 10 us since 2015
         self.counters = LinkCounters()
+        # accepted frames from the autopilot by message name: what it streams (experiments/autopilot_compare.py)
+        self.message_counts: Counter[str] = Counter()
         self.status: VehicleStatus | None = None
         self.vehicle_time_s: float | None = None
         self._last_heartbeat_wall = -math.inf
@@ -337,6 +340,7 @@ class VehicleLink:
                 log.debug("dropped %s: %s", mtype, exc)
                 continue
             self.counters.rx_ok += 1
+            self.message_counts[mtype] += 1
             if item is not None:
                 out.append(item)
 
