@@ -6,7 +6,7 @@ only over its offboard MAVLink link, as a companion would (offboard/link), in re
 
 1. **boot**: what the autopilot says unasked for ``boot_window_s`` after its first heartbeat (message names and
    rates), its HEARTBEAT (autopilot, type, mode, armed) and landed state;
-2. **OFFBOARD without setpoints**: the COMMAND_ACK result of DO_SET_MODE OFFBOARD before any setpoint;
+2. (with ``--offboard-on-ground``) **OFFBOARD without setpoints** at boot: the COMMAND_ACK of DO_SET_MODE OFFBOARD;
 3. **preflight**: the mode sequence of arm, takeoff and the flight to the start pose (offboard/app/preflight.py)
    when the vehicle is found on the ground; nothing when it is found flying;
 4. **identification**: the attitude step and thrust responses (``dock-characterise``'s steps and fits,
@@ -15,7 +15,9 @@ only over its offboard MAVLink link, as a companion would (offboard/link), in re
    HEARTBEAT (asked for every 40 ms) shows OFFBOARD;
 6. **OFFBOARD loss**: the setpoints stop; HEARTBEAT asked for every 40 ms (MAV_CMD_REQUEST_MESSAGE): the vehicle
    time from the last setpoint to the first mode that is not OFFBOARD, that mode, and the modes of the next
-   ``after_loss_s``.
+   ``after_loss_s``;
+7. **OFFBOARD without setpoints** (unless asked at boot): the COMMAND_ACK of DO_SET_MODE OFFBOARD, in the air, with
+   no setpoint stream since the loss.
 
 ``--compare A.json B.json`` prints the two side by side as a markdown table (docs/autopilot_differences.md).
 PX4 instances own fixed ports: run one PX4 measurement at a time.
@@ -115,7 +117,10 @@ def _level(cfg: OffboardConfig) -> np.ndarray:
 
 
 def observe(link: VehicleLink, cfg: OffboardConfig, autopilot: str, boot_window_s: float = 6.0,
-            after_loss_s: float = 4.0, timeout_s: float = 240.0) -> Observation:
+            after_loss_s: float = 4.0, timeout_s: float = 240.0, offboard_on_ground: bool = False) -> Observation:
+    """The sequence of the module docstring. ``offboard_on_ground``: ask OFFBOARD before any setpoint right after
+    boot (step 2) instead of at the end (step 7): PX4 on the ground, disarmed, then stopped answering the
+    simulator's lockstep steps in every try here (dock-sitl stops the run; see docs/autopilot_differences.md)."""
     obs = Observation(autopilot)
     deadline = time.monotonic() + timeout_s
     raw = _Clocked(link, None)
@@ -145,10 +150,13 @@ def observe(link: VehicleLink, cfg: OffboardConfig, autopilot: str, boot_window_
 
     session = VehicleSession.for_config(cfg, link, STREAMS_HZ)
     clk = _Clocked(link, session)
-    link.set_offboard()                               # 2. OFFBOARD before any setpoint
-    obs.offboard_without_setpoints = clk.wait_ack(MAV_CMD_DO_SET_MODE)
+    if offboard_on_ground:                            # 2. OFFBOARD before any setpoint, where PX4 boots
+        link.set_offboard()
+        obs.offboard_without_setpoints = f"at boot: {clk.wait_ack(MAV_CMD_DO_SET_MODE)}"
 
-    preflight = Preflight(link, PreflightSettings.for_vehicle(cfg, "chaser"), place=session.place)
+    # stays in OFFBOARD at the start (no Hold at the handover): the identification's setpoints take over from it
+    preflight = Preflight(link, PreflightSettings.for_vehicle(cfg, "chaser", hold_on_handover=False),
+                          place=session.place)
     n_modes = len(clk.modes)                          # 3. preflight with PX4's own modes
     while not preflight.done:
         if time.monotonic() > deadline:
@@ -220,11 +228,16 @@ def observe(link: VehicleLink, cfg: OffboardConfig, autopilot: str, boot_window_
             obs.loss_to_mode_change_s = round(clk.t - t_last, 3)
             obs.mode_after_loss = link.status.mode_name
     obs.modes_after_loss = [(round(t - t_last, 3), m) for t, m in clk.modes[n_modes:]]
+    if not offboard_on_ground:                        # 7. OFFBOARD asked with no setpoint stream, in the air
+        link.set_offboard()
+        obs.offboard_without_setpoints = f"in the air, in {link.status.mode_name}: " \
+                                         f"{clk.wait_ack(MAV_CMD_DO_SET_MODE)}"
     session.request_hold()
     return obs
 
 
-def run_measurement(autopilot: str, config: Path, run_dir: Path, seed: int = 1) -> Observation:
+def run_measurement(autopilot: str, config: Path, run_dir: Path, seed: int = 1,
+                    offboard_on_ground: bool = False) -> Observation:
     cfg = load_offboard_config(config)
     run_dir.mkdir(parents=True, exist_ok=True)
     ports = pick_ports()
@@ -239,7 +252,7 @@ def run_measurement(autopilot: str, config: Path, run_dir: Path, seed: int = 1) 
             connection = ports.chaser_connection
         with VehicleLink(connection, cfg.link.source_system, cfg.link.source_component, cfg.vehicles.chaser.sysid,
                          signing_key=cfg.link.signing_key) as link:
-            return observe(link, cfg, autopilot)
+            return observe(link, cfg, autopilot, offboard_on_ground=offboard_on_ground)
 
 
 # ---- the side-by-side table ------------------------------------------------------------------------------------
@@ -254,7 +267,7 @@ def compare_table(a: dict[str, Any], b: dict[str, Any]) -> str:
         ("found at boot", a["found"], b["found"]),
         ("HEARTBEAT autopilot / mode", f"{a['heartbeat'].get('autopilot')} / {a['heartbeat'].get('mode')}",
          f"{b['heartbeat'].get('autopilot')} / {b['heartbeat'].get('mode')}"),
-        ("OFFBOARD asked before any setpoint", a["offboard_without_setpoints"], b["offboard_without_setpoints"]),
+        ("OFFBOARD asked with no setpoint stream", a["offboard_without_setpoints"], b["offboard_without_setpoints"]),
         ("preflight modes (vehicle time)", _modes(a["preflight_modes"]), _modes(b["preflight_modes"])),
         ("hover thrust (identified)", ia.get("hover_thrust"), ib.get("hover_thrust")),
         ("tau_rp first order (s), fit RMS (deg)", f"{ia.get('tau_rp_s')}, {ia.get('tau_rp_rms_deg')}",
@@ -284,6 +297,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", type=Path, default=PAPER)
     ap.add_argument("--out", type=Path, help="observation JSON to write")
     ap.add_argument("--run-dir", type=Path, default=Path("runs/autopilot_compare"))
+    ap.add_argument("--offboard-on-ground", action="store_true",
+                    help="ask OFFBOARD without setpoints right after boot (PX4: stalls its lockstep, see the docs)")
     ap.add_argument("--compare", nargs=2, type=Path, metavar=("A", "B"), help="print two observations side by side")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
@@ -293,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.autopilot is None:
         ap.error("--autopilot or --compare")
-    obs = run_measurement(args.autopilot, args.config, args.run_dir / args.autopilot)
+    obs = run_measurement(args.autopilot, args.config, args.run_dir / args.autopilot,
+                          offboard_on_ground=args.offboard_on_ground)
     text = json.dumps(asdict(obs), indent=2)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

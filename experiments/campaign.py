@@ -38,6 +38,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from experiments.metrics import HOLD_S, is_held
+
 log = logging.getLogger(__name__)
 
 
@@ -305,9 +307,6 @@ class CaseSummary:
     sweep_value: float | None
 
 
-HOLD_S = 0.5   # a docking point held this long within eps_p before the latch is not a fly-through (issue 13)
-
-
 def _mean(values: Iterable[float]) -> float:
     v = [x for x in values if x is not None and math.isfinite(x)]
     return sum(v) / len(v) if v else math.nan
@@ -341,7 +340,7 @@ def summarise(camp: Campaign, rows: list[dict]) -> list[CaseSummary]:
                 energy_hover_dev_mean=_mean(r["energy_hover_deviation"] for r in docked),
                 min_clearance_m=_min(r["min_obstacle_distance_m"] for r in rs),
                 collisions=sum(int(r["collisions"]) for r in rs),
-                held=sum(1 for r in docked if (r.get("hold_before_capture_s") or 0.0) >= HOLD_S),
+                held=sum(1 for r in docked if is_held(r.get("hold_before_capture_s"))),
                 fallbacks=sum(int(r.get("planner_fallbacks") or 0) for r in rs),
                 no_step_replans=sum(int(r.get("planner_no_step_replans") or 0) for r in rs),
                 solve_iter_median_ms=_mean(r.get("planner_solve_ms_median") for r in rs),

@@ -219,17 +219,32 @@ def mission_start_on_simulation_time(run: RunFolder, boot_offset_s: float) -> fl
     return None
 
 
+HOLD_S = 0.5   # a docking point held this long within eps_p before the latch is not a fly-through (issue 13)
+
+
+def is_held(hold_before_capture_s: float | None) -> bool:
+    """Held for HOLD_S, to within two physics steps (the entry is interpolated between 50 Hz truth samples)."""
+    return hold_before_capture_s is not None and hold_before_capture_s >= HOLD_S - 0.002
+
+
 def hold_before(t: np.ndarray, dp: np.ndarray, capture_s: float, eps_p: float) -> float:
-    """Length of the last unbroken run of samples with |dp| <= eps_p that reaches the capture instant."""
+    """Length of the last unbroken stay with |dp| <= eps_p that reaches the capture instant; its start is where
+    |dp| crossed eps_p between the last sample outside and the first inside (linear), not the first sample inside:
+    truth is sampled at 50 Hz, the capture rule at the physics rate."""
     before = np.flatnonzero(t <= capture_s)
     if len(before) == 0:
         return 0.0
-    inside = np.linalg.norm(dp[before], axis=1) <= eps_p
+    dist = np.linalg.norm(dp[before], axis=1)
+    inside = dist <= eps_p
     if not inside[-1]:
         return 0.0
     outside = np.flatnonzero(~inside)
-    first = before[outside[-1] + 1] if len(outside) else before[0]
-    return float(capture_s - t[first])
+    if len(outside) == 0:
+        return float(capture_s - t[before[0]])
+    k0, k1 = before[outside[-1]], before[outside[-1] + 1]
+    d0, d1 = dist[outside[-1]], dist[outside[-1] + 1]
+    entry = t[k0] + (t[k1] - t[k0]) * (d0 - eps_p) / (d0 - d1) if d0 > d1 else t[k1]
+    return float(capture_s - entry)
 
 
 def _pct(values: np.ndarray, q: float) -> float | None:

@@ -35,6 +35,8 @@ class CampaignEntry:
     key: str        # output folder under --runs
     toml: str       # campaign file, repo-relative
     title: str
+    needs_px4: bool = False   # has cases on real PX4 SITL (serial, ~25 s each): `--run` skips it without a build
+    note: str = ""            # a paragraph under the title
 
 
 CAMPAIGNS = (
@@ -46,6 +48,21 @@ CAMPAIGNS = (
     CampaignEntry("realistic", "configs/campaigns/realistic.toml",
                   "A world that fights back (configs/realistic.toml): turbulence, wash, a flying target, sensor errors "
                   "(emulated flight controller, planner untuned)"),
+    CampaignEntry("px4", "configs/campaigns/px4.toml",
+                  "Real PX4 in the loop: the emulated flight controller beside PX4 SITL firmware flying the same "
+                  "MuJoCo world (configs/campaigns/px4.toml)", needs_px4=True, note=(
+                      "The PX4 rows are not lockstep trials in one process: each is the `dock-demo --autopilot px4` "
+                      "stack (dock-sitl as PX4's simulator, lockstepped to two PX4 SITL processes, dock-target and "
+                      "dock-offboard on PX4's own ports), run once per seed, the metrics read from its run folder "
+                      "like any other. Both vehicles boot on the ground, disarmed; the companions fly them to the "
+                      "scenario's start with PX4's own modes first, so a PX4 trial's dock time runs from the "
+                      "companion's mission start (its first plan), an emulated trial's from OFFBOARD entry (about "
+                      "one cycle later). The emulated rows fly the same world: the target a rigid body held (or, "
+                      "for the constant-velocity case, flown along its path) by its own flight controller, commanded "
+                      "by its companion as against PX4. Energy is not measured on PX4 (the setpoints go to PX4, not "
+                      "through the SITL). \"Capture held 0.5 s\": the latch closes only after the capture rule has "
+                      "held for 0.5 s without a break (`docking.capture_dwell_s`), so a fly-through does not count; "
+                      "the \"held 0.5 s within eps_p\" column measures the same on every row from truth.")),
 )
 # (source under --runs, name under docs/img, caption)
 FIGURES = (
@@ -64,6 +81,7 @@ COMMANDS = [
     ".venv/bin/dock-campaign configs/campaigns/cone_sweep.toml --out runs/cone_sweep",
     ".venv/bin/dock-campaign configs/campaigns/ablation.toml --out runs/ablation",
     ".venv/bin/dock-campaign configs/campaigns/realistic.toml --out runs/realistic",
+    ".venv/bin/dock-campaign configs/campaigns/px4.toml --out runs/px4 --workers 1   # PX4 SITL: ~25 min",
     ".venv/bin/python benchmarks/campaign.py --json runs/benchmark.json",
     ".venv/bin/dock-results --runs runs --out docs/results.md",
 ]
@@ -189,7 +207,9 @@ def _held(c: CaseRows) -> str:
     """Docked trials that held the docking point (experiments/metrics.py: hold before the latch >= 0.5 s)."""
     if not any("hold_before_capture_s" in r for r in c.rows):
         return "-"
-    return f"{sum(1 for v in c.values('hold_before_capture_s', True) if v >= 0.5)}/{c.docked}"
+    from experiments.metrics import is_held
+
+    return f"{sum(1 for v in c.values('hold_before_capture_s', True) if is_held(v))}/{c.docked}"
 
 
 # ---- goals -----------------------------------------------------------------------------------------------------
@@ -247,6 +267,9 @@ def check_goals(results: dict[str, CampaignResults], bench: dict | None) -> list
     cs = results.get("cone_sweep")
     if cs is not None:
         out.append(_goal_docked(cs.case("cone 10 deg"), 10, "10 deg cone: 10/10 docked"))
+    px = results.get("px4")
+    if px is not None:
+        out += px4_goals(px)
     all_rows = [r for res in results.values() if res.entry.key != "ablation" for c in res.cases for r in c.rows]
     if all_rows:
         coll = sum(int(r["collisions"] or 0) for r in all_rows)
@@ -257,6 +280,27 @@ def check_goals(results: dict[str, CampaignResults], bench: dict | None) -> list
         out.append(GoalCheck(f"40-trial wind table <= {bench['limit_s']:.0f} s wall ({bench['cores']} cores)",
                              f"{bench['wall_s']:.1f} s", ok,
                              "" if ok else f"over by {bench['wall_s'] - bench['limit_s']:.1f} s"))
+    return out
+
+
+def px4_goals(px: CampaignResults) -> list[GoalCheck]:
+    """Issue 11: 10/10 on PX4 and a dock time within 20 % of the emulated one; issue 13: a held capture on PX4 with
+    the cone within 1 deg."""
+    out: list[GoalCheck] = []
+    for case in ("static target", "wind sigma 0.5", "constant-velocity target"):
+        pc, ec = px.case(f"{case}, PX4"), px.case(f"{case}, emulated")
+        out.append(_goal_docked(pc, 10, f"{case} on PX4: 10/10 docked"))
+        t_px4, t_emu = _mean(pc.values("dock_time_s", True)), _mean(ec.values("dock_time_s", True))
+        if t_px4 is not None and t_emu is not None:
+            ratio = t_px4 / t_emu
+            out.append(GoalCheck(f"{case}: PX4 mean dock time within 20 % of the emulated one",
+                                 f"{t_px4:.2f} s vs {t_emu:.2f} s ({(ratio - 1) * 100:+.0f} %)", abs(ratio - 1) <= 0.2))
+    for case in ("static target, PX4, capture held 0.5 s", "constant-velocity target, PX4, capture held 0.5 s"):
+        c = px.case(case)
+        out.append(_goal_docked(c, 10, f"{case}: 10/10 docked"))
+        cone = _max(c.values("peak_cone_violation_deg")) or 0.0
+        out.append(GoalCheck(f"{case}: peak cone violation <= 1 deg", f"max {_f(cone)} deg", cone <= 1.0,
+                             "" if cone <= 1.0 else f"over by {cone - 1.0:.2f} deg"))
     return out
 
 
@@ -418,7 +462,8 @@ def render(results: dict[str, CampaignResults], bench: dict | None, figures: lis
         *COMMANDS,
         "```",
         "",
-        "or all of it at once: `.venv/bin/dock-results --run` (about 2 minutes on 2 cores).",
+        "or all of it at once: `.venv/bin/dock-results --run` (about 6 minutes on 2 cores, plus about 25 minutes for "
+        "the PX4 campaign, whose trials run one at a time on real PX4 SITL processes; skipped without a PX4 build).",
         "Output folders (`runs/`) are git-ignored; only this file and the figures under `docs/img/` are committed.",
         "",
         "## Goals",
@@ -431,7 +476,8 @@ def render(results: dict[str, CampaignResults], bench: dict | None, figures: lis
         if res is None:
             parts += [f"Not run: `.venv/bin/dock-campaign {entry.toml} --out runs/{entry.key}`.", ""]
             continue
-        parts += [f"`{entry.toml}`, outputs of {res.modified}.", "", case_table(res)]
+        parts += [f"`{entry.toml}`, outputs of {res.modified}.", ""] + ([entry.note, ""] if entry.note else [])
+        parts += [case_table(res)]
     parts += ["## Deviations from the paper's settings", "", DEVIATIONS, "## Metric definitions", "", DEFINITIONS,
               "## Campaign speed", "", benchmark_section(bench)]
     if figures:
@@ -471,10 +517,23 @@ def rerun_all(runs: Path, workers: int | None) -> None:
     from experiments.campaign import load_campaign, run_campaign
 
     for entry in CAMPAIGNS:
+        if entry.needs_px4 and not _px4_available():
+            log.warning("skipping %s: no PX4 SITL build (bash scripts/setup.sh unpacks one)", entry.toml)
+            continue
         log.warning("running %s", entry.toml)
         run_campaign(load_campaign(REPO / entry.toml), runs / entry.key, workers=workers, progress=True)
     subprocess.run([sys.executable, str(REPO / "benchmarks" / "campaign.py"), "--json", str(runs / "benchmark.json")],
                    check=False, env={**os.environ, "PYTHONPATH": str(REPO)})
+
+
+def _px4_available() -> bool:
+    from sitl.flight.px4.process import Px4NotFoundError, resolve_build_dir
+
+    try:
+        resolve_build_dir(None)
+        return True
+    except Px4NotFoundError:
+        return False
 
 
 def write_results(runs: Path, out: Path) -> str:

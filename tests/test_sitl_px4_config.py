@@ -14,7 +14,7 @@ import pytest
 
 from dockconfig.hull import rotor_positions as hull_rotor_positions
 from sitl.config import Px4NoiseConfig, SitlConfigError, load_sitl_config
-from sitl.flight.px4.airframe import airframe_params, airframe_text
+from sitl.flight.px4.airframe import airframe_params, airframe_text, tuning_for
 from sitl.flight.px4.hil_sensors import SensorNoise
 from sitl.flight.px4.process import Px4NotFoundError, check_build, resolve_build_dir
 from sitl.flight.px4.vehicle import vehicle_model
@@ -83,7 +83,14 @@ def test_airframe_rotors_match_the_hull_and_the_yaw_signs():
 def test_checked_in_reference_airframe_is_current():
     cfg = load_sitl_config(PAPER)
     ref = REPO / "sitl" / "flight" / "px4" / "airframes" / "22100_dronedock_quad"
-    assert ref.read_text() == airframe_text(vehicle_model(cfg, "chaser"))
+    assert ref.read_text() == airframe_text(vehicle_model(cfg, "chaser"), tuning_for(cfg))
+
+
+def test_px4_angle_gains_are_the_emulated_attitude_loops():
+    # one tuning for both flight controllers: PX4's MC_ROLL_P / MC_PITCH_P / MC_YAW_P from [sitl.attitude] angle_p
+    cfg = load_sitl_config(PAPER, {"sitl": {"attitude": {"angle_p": [9.0, 8.0, 3.0]}}})
+    params = airframe_params(vehicle_model(cfg, "chaser"), tuning_for(cfg))
+    assert (params["MC_ROLL_P"], params["MC_PITCH_P"], params["MC_YAW_P"]) == (9.0, 8.0, 3.0)
 
 
 def test_missing_px4_build_says_where_to_get_one(tmp_path, monkeypatch):

@@ -38,9 +38,11 @@ def main(argv: list[str] | None = None) -> int:
     settings = CharacteriseSettings(hover_guess=v.hover_thrust, gravity=cfg.world.gravity)
     with VehicleLink(args.connection, cfg.link.source_system, cfg.link.source_component, v.sysid,
                      signing_key=cfg.link.signing_key) as link:
-        # A vehicle found disarmed on the ground (PX4 boots there) is first flown to the scenario's start pose.
+        # A vehicle found disarmed on the ground (PX4 boots there) is first flown to the scenario's start pose; it
+        # stays in OFFBOARD there, so the steps' setpoints take over without a Hold in between (whose late mode
+        # report would read as "left OFFBOARD").
         char = run_on_link(link, settings, started.stop, timeout_s=args.timeout,
-                           preflight=PreflightSettings.for_vehicle(cfg, args.vehicle))
+                           preflight=PreflightSettings.for_vehicle(cfg, args.vehicle, hold_on_handover=False))
     if char.reason:
         emit("RESULT", {"ok": False, "reason": char.reason})
         return 1

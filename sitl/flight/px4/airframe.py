@@ -111,6 +111,16 @@ def write_airframe(path: Path, vm: VehicleModel, tuning: Px4Tuning = Px4Tuning()
     return path
 
 
+def tuning_for(cfg, sys_id: int | None = None) -> Px4Tuning:  # noqa: ANN001 - SitlConfig
+    """The PX4 tuning of this project's airframe from its config: thrust model, offboard-loss failsafe, logging,
+    and the attitude loop's angle gains, one definition for both flight controllers ([sitl.attitude] angle_p).
+    With PX4's default MC_ROLL_P 4, PX4 tilted 3x slower than the emulated loop (dock-characterise in the MuJoCo
+    world: tau_rp 0.283 s against 0.107 s); with 12, 0.104 s."""
+    px = cfg.sitl.px4
+    return Px4Tuning(thr_mdl_fac=px.thr_mdl_fac, com_of_loss_t=cfg.sitl.com_of_loss_t, logging=px.logging,
+                     sys_id=sys_id, att_p=tuple(float(g) for g in cfg.sitl.attitude.angle_p))
+
+
 def main() -> None:   # python -m sitl.flight.px4.airframe [config] : regenerate the checked-in reference file
     import sys
 
@@ -118,7 +128,7 @@ def main() -> None:   # python -m sitl.flight.px4.airframe [config] : regenerate
     from sitl.flight.px4.vehicle import vehicle_model
     cfg = load_sitl_config(sys.argv[1] if len(sys.argv) > 1 else "configs/paper.toml")
     out = Path(__file__).with_name("airframes") / f"{AIRFRAME_ID}_{MODEL_NAME}"
-    write_airframe(out, vehicle_model(cfg, "chaser"))
+    write_airframe(out, vehicle_model(cfg, "chaser"), tuning_for(cfg))
     print(out)
 
 

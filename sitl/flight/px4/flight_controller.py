@@ -24,7 +24,7 @@ import numpy as np
 
 from sitl.config import SitlConfig
 from sitl.flight.base import FlightControllerFailure, FlightEvent
-from sitl.flight.px4.airframe import AIRFRAME_ID, MODEL_NAME, Px4Tuning, write_airframe
+from sitl.flight.px4.airframe import AIRFRAME_ID, MODEL_NAME, tuning_for, write_airframe
 from sitl.flight.px4.bridge import MotorModel, Px4Bridge, Px4LinkError
 from sitl.flight.px4.hil_sensors import HilSensors, SensorNoise
 from sitl.flight.px4.process import READY_TEXT, Px4Process, resolve_build_dir
@@ -37,6 +37,7 @@ log = logging.getLogger(__name__)
 
 STREAM_PX4_SENSORS = 0x9400   # + vehicle index: the sensor-noise stream of a PX4 vehicle (World.make_rng)
 READY_CHECK_S = 0.5           # how often (sim s) PX4's log is read for "Ready for takeoff!"
+LIFTOFF_CLEAR_S = 0.5         # off the ground this long since arming: the takeoff is over (ground contacts count)
 
 
 # What a PX4 vehicle did that the simulator sees from its side of the link: "armed" / "disarmed"
@@ -56,6 +57,8 @@ class Px4RotorController:
         self.thrusts = np.zeros(4)
         self._sent = False
         self._detail = failure_detail
+        self._airborne_steps = 0         # physics steps without ground contact since the last arming
+        self._lifted_off = False
 
     @property
     def time_usec(self) -> int:
@@ -78,6 +81,11 @@ class Px4RotorController:
 
     def after_step(self, body: RigidBody) -> None:
         self.k += 1
+        if not self.bridge.armed:
+            self._airborne_steps, self._lifted_off = 0, False
+        elif not self._lifted_off:
+            self._airborne_steps = 0 if body.on_ground else self._airborne_steps + 1
+            self._lifted_off = self._airborne_steps * self.bridge.dt_us * 1e-6 >= LIFTOFF_CLEAR_S
         if self.k % self.n == 0:
             try:
                 self._send(body)
@@ -96,8 +104,11 @@ class Px4RotorController:
 
     @property
     def ground_contact_expected(self) -> bool:
-        # disarmed, or below a quarter of the maximum collective thrust (spinning up / touching down)
-        return not self.bridge.armed or float(np.sum(self.thrusts)) < self.bridge.motor.max_rotor_thrust_n
+        # disarmed; taking off (armed, not yet clear of the ground for LIFTOFF_CLEAR_S: a vehicle spinning up in a
+        # crosswind skids and hops before it leaves); or below a quarter of the maximum collective thrust
+        # (touching down). After the liftoff a ground contact at flying thrust is a collision.
+        return (not self.bridge.armed or not self._lifted_off
+                or float(np.sum(self.thrusts)) < self.bridge.motor.max_rotor_thrust_n)
 
 
 class Px4FlightController:
@@ -118,8 +129,7 @@ class Px4FlightController:
         self.startup_timeout_s = px.startup_timeout_s
         build = resolve_build_dir(px.build_dir)
         vm = vehicle_model(cfg, name)
-        tuning = Px4Tuning(thr_mdl_fac=px.thr_mdl_fac, com_of_loss_t=cfg.sitl.com_of_loss_t, logging=px.logging,
-                           sys_id=vcfg.sysid)
+        tuning = tuning_for(cfg, sys_id=vcfg.sysid)
         self.work_dir.mkdir(parents=True, exist_ok=True)
         airframe = write_airframe(self.work_dir / "airframe" / f"{AIRFRAME_ID}_{MODEL_NAME}", vm, tuning)
         sensors = HilSensors(vm.home_lat_deg, vm.home_lon_deg, vm.home_alt_m, seed_rng,

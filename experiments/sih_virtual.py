@@ -1,0 +1,213 @@
+"""The unchanged chaser companion against real PX4 with PX4's own physics (SIH) and a virtual target (issue 13).
+
+``python -m experiments.sih_virtual --runs 5 --out runs/sih_virtual`` does, one PX4 at a time (fixed ports):
+
+1. **identify**: a fresh PX4 SIH, ``dock-characterise --connection udpin:127.0.0.1:14540`` (it flies PX4 up from the
+   ground with PX4's modes, steps it, fits the lags, the hover thrust and the dead time) -> a config overlay;
+2. **dock**, ``--runs`` times with the identified overlay and as many with the config's own (default) values: a
+   fresh PX4 SIH (home = the mission origin, so PX4's local frame is the mission frame), ``dock-target --virtual``
+   (the scenario's target as a point in the sky, host UTC) and ``dock-offboard`` on PX4's offboard port, which fly
+   the preflight and the mission as on a vehicle. There is no latch: the capture rule is checked here on PX4's own
+   estimate (LOCAL_POSITION_NED on PX4's ground-station link, 14550): |interface dp| <= eps_p and |dv| <= eps_v,
+   with the target's interface at the virtual target (level) and the chaser's rotated by PX4's attitude. Reported:
+   the time from the companion's mission start (its "mission start" event, PX4's clock) to the first sample that
+   meets the rule, and how long after it the rule (and |dp| <= eps_p alone) held without a break.
+
+The result table is printed and written to ``--out``/summary.json. The target must be ``stationary`` (the check
+places its interface at ``scenario.target_start``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import statistics
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from dockconfig.overlay import write_overlay_config
+from experiments.orchestration.supervisor import Supervisor, console_command, free_port
+from offboard.app.run_log import MISSION_START_EVENT
+from offboard.config import OffboardConfig, load_offboard_config
+from offboard.link.telemetry import Attitude, LocalPosition
+from offboard.link.vehicle_link import VehicleLink
+from sitl.flight.px4.process import Px4Process, resolve_build_dir
+
+log = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER = REPO / "configs" / "paper.toml"
+SIH_MODEL = "sihsim_quadx"
+PX4_OFFBOARD = "udpin:127.0.0.1:14540"
+PX4_GCS = "udpin:127.0.0.1:14550"
+
+
+@dataclass
+class SihRun:
+    label: str
+    seed: int
+    mission_start_s: float | None = None      # PX4 clock
+    rule_met_after_s: float | None = None     # mission start -> first sample meeting the capture rule
+    rule_held_s: float = 0.0                  # how long it then held, unbroken
+    within_eps_p_held_s: float = 0.0          # |dp| <= eps_p alone, unbroken, from that sample
+    min_dp_m: float = math.inf
+    reason: str = ""
+
+
+@dataclass
+class SihSummary:
+    identified: dict[str, float] = field(default_factory=dict)
+    runs: list[SihRun] = field(default_factory=list)
+
+
+def start_sih(run_dir: Path, cfg: OffboardConfig) -> Px4Process:
+    build = resolve_build_dir(None)
+    w = cfg.world
+    env = {"PX4_SIMULATOR": "sihsim", "PX4_HOME_LAT": f"{w.home_lat_deg}", "PX4_HOME_LON": f"{w.home_lon_deg}",
+           "PX4_HOME_ALT": f"{w.home_alt_m}"}
+    airframe = build / "etc" / "init.d-posix" / "airframes" / f"10040_{SIH_MODEL}"
+    proc = Px4Process(run_dir, 0, SIH_MODEL, airframe, build=build, env=env).start()
+    deadline = time.monotonic() + 60
+    while not proc.ready():
+        if not proc.alive() or time.monotonic() > deadline:
+            proc.stop()
+            raise RuntimeError(f"PX4 SIH did not get ready: {proc.log_text()[-2000:]}")
+        time.sleep(0.5)
+    return proc
+
+
+def identify(base_config: Path, out_dir: Path) -> tuple[Path, dict[str, float]]:
+    """dock-characterise on a fresh PX4 SIH; the overlay it wrote and its RESULT."""
+    cfg = load_offboard_config(base_config)
+    overlay = out_dir / "sih_identified.toml"
+    with start_sih(out_dir / "identify" / "px4", cfg) as _px4, Supervisor(out_dir / "identify") as sup:
+        sup.start("characterise", console_command("dock-characterise") + [
+            "--config", str(base_config), "--connection", PX4_OFFBOARD, "--out", str(overlay), "--timeout", "240"])
+        line = sup.wait_for(lambda ln: ln.process == "characterise" and ln.tag == "RESULT", timeout=300)
+    if line is None or not isinstance(line.payload, dict) or not line.payload.get("ok"):
+        raise RuntimeError(f"dock-characterise on PX4 SIH failed: {None if line is None else line.payload}")
+    return overlay, {k: v for k, v in line.payload.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+
+
+def _mission_start(log_path: Path) -> float | None:
+    if not log_path.exists():
+        return None
+    for line in log_path.read_text(errors="replace").splitlines():
+        if MISSION_START_EVENT in line:
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if rec.get("kind") == "event" and rec.get("text") == MISSION_START_EVENT:
+                return float(rec["t"])
+    return None
+
+
+def dock_once(config: Path, run_dir: Path, label: str, seed: int, after_start_s: float = 20.0) -> SihRun:
+    cfg = load_offboard_config(config)
+    if cfg.scenario.target_motion != "stationary":
+        raise ValueError("the SIH check places the target's interface at scenario.target_start: stationary only")
+    run = SihRun(label, seed)
+    eps_p, eps_v = cfg.docking.eps_p, cfg.docking.eps_v
+    target_iface = np.asarray(cfg.scenario.target_start, float) + np.asarray(cfg.docking.target_interface, float)
+    r_c = np.asarray(cfg.docking.chaser_interface, float)
+    zenoh = f"tcp/127.0.0.1:{free_port()}"
+    samples: list[tuple[float, float, float]] = []     # (PX4 time, |dp|, |dv|)
+    with start_sih(run_dir / "px4", cfg) as _px4, Supervisor(run_dir) as sup, \
+            VehicleLink(PX4_GCS, 250, 190, cfg.vehicles.chaser.sysid) as gcs:
+        sup.start("target", console_command("dock-target") + ["--config", str(config), "--virtual",
+                                                               "--zenoh-listen", zenoh])
+        sup.start("offboard", console_command("dock-offboard") + [
+            "--config", str(config), "--connection", PX4_OFFBOARD, "--zenoh-connect", zenoh,
+            "--run-dir", str(run_dir / "offboard"), "--max-wall", "150"])
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+        deadline = time.monotonic() + 160
+        last_hb = requested = -math.inf
+        while time.monotonic() < deadline:
+            now = time.monotonic()
+            if now - last_hb >= 1.0:
+                gcs.send_heartbeat()
+                last_hb = now
+            if now - requested >= 5.0 and gcs.status is not None:
+                gcs.request_rates({"LOCAL_POSITION_NED": 50.0, "ATTITUDE_QUATERNION": 50.0})
+                requested = now
+            for item in gcs.poll():
+                if isinstance(item, Attitude):
+                    q = np.asarray(item.quaternion_enu_flu, float)
+                elif isinstance(item, LocalPosition):
+                    w, x, y, z = q
+                    iface = np.asarray(item.position_enu, float) + Rotation.from_quat([x, y, z, w]).apply(r_c)
+                    dp = float(np.linalg.norm(iface - target_iface))
+                    dv = float(np.linalg.norm(item.velocity_enu))
+                    samples.append((item.time_boot_s, dp, dv))
+            if run.mission_start_s is None:
+                run.mission_start_s = _mission_start(run_dir / "offboard" / "offboard.jsonl")
+            elif samples and samples[-1][0] > run.mission_start_s + after_start_s:
+                break
+            if not sup.children["offboard"].alive:
+                run.reason = "dock-offboard exited"
+                break
+            time.sleep(0.005)
+        else:
+            run.reason = "timed out"
+    if run.mission_start_s is None:
+        run.reason = run.reason or "no mission start"
+        return run
+    after = [s for s in samples if s[0] >= run.mission_start_s]
+    run.min_dp_m = min((s[1] for s in after), default=math.inf)
+    for i, (t, dp, dv) in enumerate(after):
+        if dp <= eps_p and dv <= eps_v:
+            run.rule_met_after_s = round(t - run.mission_start_s, 3)
+            end_rule = next((u for u, p, v in after[i:] if p > eps_p or v > eps_v), after[-1][0])
+            end_p = next((u for u, p, _ in after[i:] if p > eps_p), after[-1][0])
+            run.rule_held_s, run.within_eps_p_held_s = round(end_rule - t, 3), round(end_p - t, 3)
+            break
+    return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m experiments.sih_virtual", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", type=Path, default=PAPER)
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--out", type=Path, default=Path("runs/sih_virtual"))
+    ap.add_argument("--overlay", type=Path, default=None, help="skip the identification: use this overlay")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = SihSummary()
+    overlay = args.overlay
+    if overlay is None:
+        overlay, summary.identified = identify(args.config.resolve(), args.out.resolve())
+        log.info("identified on PX4 SIH: %s", summary.identified)
+    host_time = {"zenoh": {"accept_time_bases": ["host"]}}   # the virtual target is stamped with host UTC
+    configs = {"identified": write_overlay_config(args.out / "cfg_identified.toml", overlay.resolve(), host_time),
+               "default": write_overlay_config(args.out / "cfg_default.toml", args.config.resolve(), host_time)}
+    for k in range(args.runs):
+        for label, cfg_path in configs.items():
+            r = dock_once(cfg_path, args.out / f"{label}-{k + 1}", label, k + 1)
+            log.info("%s", r)
+            summary.runs.append(r)
+            (args.out / "summary.json").write_text(json.dumps(asdict(summary), indent=2, default=str))
+    print(f"| taus | runs | capture rule met within 15 s | time to rule (s) median / max | held (s) median | "
+          f"|dp| <= eps_p held (s) median |")
+    print("|---|---|---|---|---|---|")
+    for label in configs:
+        rs = [r for r in summary.runs if r.label == label]
+        met = [r.rule_met_after_s for r in rs if r.rule_met_after_s is not None]
+        within = sum(1 for x in met if x <= 15.0)
+        med = lambda xs: statistics.median(xs) if xs else math.nan  # noqa: E731
+        print(f"| {label} | {len(rs)} | {within}/{len(rs)} | {med(met):.2f} / {max(met, default=math.nan):.2f} | "
+              f"{med([r.rule_held_s for r in rs if r.rule_met_after_s is not None]):.2f} | "
+              f"{med([r.within_eps_p_held_s for r in rs if r.rule_met_after_s is not None]):.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
