@@ -101,15 +101,16 @@ class _Clocked:
         time.sleep(CYCLE_S)
         return items
 
-    def wait_ack(self, command: int, timeout_s: float = 3.0) -> str:
+    def wait_ack(self, command: int, window_s: float = 1.5) -> str:
+        """Every COMMAND_ACK of ``command`` within ``window_s`` (PX4 may send two, the last one counts) and the
+        mode at the end of the window."""
         self.acks.clear()
-        deadline = time.monotonic() + timeout_s
+        deadline = time.monotonic() + window_s
         while time.monotonic() < deadline:
             self.cycle()
-            for ack in self.acks:
-                if ack.command == command:
-                    return MAV_RESULT.get(ack.result, str(ack.result))
-        return "no answer"
+        results = [MAV_RESULT.get(a.result, str(a.result)) for a in self.acks if a.command == command]
+        mode = self.link.status.mode_name if self.link.status is not None else "?"
+        return f"{' then '.join(results) or 'no answer'}; mode {mode}"
 
 
 def _level(cfg: OffboardConfig) -> np.ndarray:

@@ -46,8 +46,8 @@ class PipeClient:
         self.send(self._out.command_long_encode(self.target, 1, command, 0, *p))
         self.sim.advance(0.01)
         acks = [m for m in self.read() if m.get_type() == "COMMAND_ACK" and m.command == command]
-        assert len(acks) == 1
-        return acks[0]
+        assert acks
+        return acks[-1]   # PX4 may answer twice (a refused OFFBOARD: ACCEPTED, then TEMPORARILY_REJECTED)
 
     def setpoint(self, q, thrust, type_mask=7, target=None):
         self.send(self._out.set_attitude_target_encode(
@@ -238,3 +238,25 @@ def test_hover_thrust_through_the_wire_holds_altitude_within_5_cm_over_5_s():
         assert sim.stack.controllers["chaser"].mode.label == "OFFBOARD"
     assert lpn[-1].time_boot_ms - lpn[0].time_boot_ms >= 4900
     assert abs(lpn[-1].z - lpn[0].z) <= 0.05
+
+
+def test_a_refused_offboard_request_is_acked_twice_as_px4_does_accepted_then_temporarily_rejected():
+    cfg = load_sitl_config(CONFIG)
+    with LockstepSitl(cfg, 1) as sim:
+        c = PipeClient(sim, "chaser", 1)
+        sim.advance(0.1)
+        c.read()
+        c.send(c._out.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 129, 6, 0, 0, 0, 0, 0))
+        sim.advance(0.01)
+        acks = [m.result for m in c.read() if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_DO_SET_MODE]
+        assert acks == [M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED]
+        assert sim.stack.controllers["chaser"].mode.label == "AUTO.LOITER"   # the mode stays
+        # an accepted request is acked once
+        for _ in range(3):
+            c.setpoint(LEVEL_EAST, 0.5)
+            sim.advance(0.01)
+        c.read()
+        c.send(c._out.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 129, 6, 0, 0, 0, 0, 0))
+        sim.advance(0.01)
+        acks = [m.result for m in c.read() if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_DO_SET_MODE]
+        assert acks == [M.MAV_RESULT_ACCEPTED]

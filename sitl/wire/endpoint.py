@@ -259,6 +259,11 @@ class VehicleEndpoint:
             "command_long",
             (float(command), float(result), *(math.nan if v is None else v for v in p[:6])),
         )
+        if command == M.MAV_CMD_DO_SET_MODE and result is CommandResult.TEMPORARILY_REJECTED:
+            # PX4 (measured, experiments/autopilot_compare.py): its MAVLink receiver ACKs the mode command ACCEPTED,
+            # then the commander refuses it with TEMPORARILY_REJECTED: a client must read the last ACK (or the mode)
+            link.send(link.factory.command_ack_encode(command, int(CommandResult.ACCEPTED), 0, 0,
+                                                      msg.get_srcSystem(), msg.get_srcComponent()))
         ack = link.factory.command_ack_encode(
             command, int(result), 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
         )

@@ -133,3 +133,23 @@ def test_companion_killed_mid_approach_px4_failsafe_holds_within_com_of_loss_t(t
     truth = np.load(run_dir / "sitl" / "truth.npz")
     assert truth["chaser_pos"][-1, 2] > 0.5 or captured, "the chaser is not holding in the air"
     (run_dir / "failover.json").write_text(json.dumps({"failover_s": failover, "t_last": t_last, "t_hold": t_hold}))
+
+
+def test_a_campaign_case_on_px4_runs_the_px4_stack_and_reads_its_metrics_from_the_run_folder(tmp_path, px4_free):
+    from experiments.campaign import load_campaign, run_campaign
+
+    camp_file = tmp_path / "px4_case.toml"
+    camp_file.write_text(
+        f'[campaign]\nname = "px4-case"\nconfig = "{PAPER}"\ntrials = 1\nfirst_seed = 2\n'
+        '[[campaign.cases]]\nlabel = "static target, PX4, capture held 0.5 s"\noverrides = { docking = { '
+        'capture_dwell_s = 0.5 }, vehicles = { chaser = { autopilot = "px4" }, target = { autopilot = "px4", '
+        'dynamics = "rigid" } } }\n')
+    rows, summaries, wall = run_campaign(load_campaign(camp_file), tmp_path / "out", workers=1, progress=False,
+                                         figures=False)
+    (row,) = rows
+    print(f"px4 campaign case: {json.dumps({k: row[k] for k in ('docked', 'dock_time_s', 'offboard_start_s', 'hold_before_capture_s', 'peak_cone_violation_deg', 'collisions')})} wall {wall:.1f} s")
+    assert row["autopilot"] == "px4" and row["docked"], row.get("px4_reason")
+    assert row["offboard_start_s"] is not None and 0.0 < row["dock_time_s"] < 15.0   # from the mission start event
+    assert row["hold_before_capture_s"] >= 0.5 - 0.002                                  # the dwell held
+    assert row["collisions"] == 0 and row["energy"] is None                            # no setpoints through the SITL
+    assert (tmp_path / "out" / "runs").exists() and summaries[0].docked == 1
