@@ -133,3 +133,40 @@ def test_realistic_config_loads_on_both_sides_and_turns_everything_on():
     world, _ = world_with_controllers(cfg, seed=1)
     world.step(200)
     assert world.aero is not None and world.collisions == []
+
+
+def _wash_reference(points, src_p, src_q, src_thrusts, geom, rho, core_diameters, spread):
+    """wash_at_points composed from the public formulas (the inlined hot path must match it bit for bit)."""
+    w, x, y, z = src_q
+    rot = ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+           (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+           (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+    ax = (rot[0][2], rot[1][2], rot[2][2])
+    sources = [([src_p[k] + rot[k][0] * c[0] + rot[k][1] * c[1] + rot[k][2] * c[2] for k in range(3)],
+                induced_velocity(t, geom.radius, rho)) for c, t in zip(geom.rotors, src_thrusts)]
+    out = []
+    for pt in points:
+        acc = 0.0
+        for c, v_h in sources:
+            dx, dy, dz = pt[0] - c[0], pt[1] - c[1], pt[2] - c[2]
+            along = dx * ax[0] + dy * ax[1] + dz * ax[2]
+            if -along <= 0.0:
+                continue
+            r2 = max(dx * dx + dy * dy + dz * dz - along * along, 0.0)
+            u = jet_velocity(v_h, geom.radius, -along, math.sqrt(r2), core_diameters, spread)
+            acc += u * u
+        out.append(math.sqrt(acc))
+    return out, (-ax[0], -ax[1], -ax[2])
+
+
+def test_inlined_wash_is_bit_identical_to_the_formulas():
+    geom = RotorGeometry.from_config(load_sitl_config(PAPER), "chaser")
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        q = rng.normal(size=4)
+        q = (q / np.linalg.norm(q)).tolist()
+        src = [float(v) for v in rng.normal(0.0, 0.3, 3) + [0.0, 0.0, 2.0]]
+        pts = (rng.normal(0.0, 0.4, (5, 3)) + [0.0, 0.0, 1.5]).tolist()
+        thrusts = (rng.uniform(-0.5, 6.0, 4)).tolist()
+        assert wash_at_points(pts, src, q, thrusts, geom, 1.225, 5.8, 0.113) == _wash_reference(
+            pts, src, q, thrusts, geom, 1.225, 5.8, 0.113)

@@ -82,14 +82,21 @@ class RigidBody:
         self.q: list[float] = [1.0, 0.0, 0.0, 0.0]
         self.v: list[float] = [0.0, 0.0, 0.0]
         self.w: list[float] = [0.0, 0.0, 0.0]
+        self._forces: list[float] = physics.actuator_force[self._act].tolist()
+        self._thrust = sum(self._forces)
 
-    def read(self, qpos: list[float], qvel: list[float]) -> None:
-        """Refresh the state from the whole model's qpos/qvel (as lists: one conversion per step for all bodies)."""
+    def read(self, qpos: list[float], qvel: list[float], actuator_force: list[float]) -> None:
+        """Refresh the state from the whole model's qpos/qvel and actuator forces (as lists: one conversion per step
+        for all bodies; numpy indexing of 3- and 4-vectors costs several times more in the 1 kHz loop)."""
         i, d = self._qpos, self._dof
         self.p = qpos[i:i + 3]
         self.q = qpos[i + 3:i + 7]
         self.v = qvel[d:d + 3]
         self.w = qvel[d + 3:d + 6]
+        a = self._act.start
+        self._forces = forces = actuator_force[a:a + N_ROTORS]
+        # sum() of the list adds in the same order as numpy's sum of 4 (bit-identical; both start from 0.0)
+        self._thrust = sum(forces)
 
     def actuate(self, wx: float, wy: float, wz: float) -> None:
         """Rotor thrusts from the controller, and the air's linear drag on the air-relative velocity."""
@@ -104,8 +111,7 @@ class RigidBody:
         if self._rotor_drag is None:
             force = (k * (wx - v[0]), k * (wy - v[1]), k * (wz - v[2]))
         else:
-            thrust = float(ph.actuator_force[self._act].sum())
-            force = rotor_drag_force(self.q, v, (wx, wy, wz), thrust, self._rotor_drag, k)
+            force = rotor_drag_force(self.q, v, (wx, wy, wz), self._thrust, self._rotor_drag, k)
         extra = self.extra_force
         if extra is not None:
             force = (force[0] + extra[0], force[1] + extra[1], force[2] + extra[2])
@@ -124,13 +130,13 @@ class RigidBody:
         return self.controller is not None and self.controller.ground_contact_expected
 
     def rotor_forces(self) -> list[float]:
-        """Each rotor's thrust now (after motor lag), N."""
-        return self._ph.actuator_force[self._act].tolist()
+        """Each rotor's thrust now (after motor lag), N (read after each physics step; do not modify)."""
+        return self._forces
 
     @property
     def thrust_norm(self) -> float:
         """Collective thrust now (after motor lag), as a fraction of the maximum."""
-        return float(self._ph.actuator_force[self._act].sum()) / self.max_collective
+        return self._thrust / self.max_collective
 
     @property
     def acceleration(self) -> list[float]:

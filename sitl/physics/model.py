@@ -223,6 +223,7 @@ class Physics:
         self.geom_names = [m.geom(i).name for i in range(m.ngeom)]
         self._step = mujoco.mj_step
         self._distance = mujoco.mj_geomDistance
+        self._badqacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]   # a live view (the lookup chain costs ~3 us)
 
     def body_id(self, name: str) -> int:
         return self._id(mujoco.mjtObj.mjOBJ_BODY, name)
@@ -276,4 +277,4 @@ class Physics:
 
     def instability_count(self) -> int:
         """How often MuJoCo reset the state because the accelerations blew up."""
-        return int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        return int(self._badqacc.number)

@@ -53,6 +53,9 @@ __all__ = ["ProximityAero", "RotorGeometry", "WashAt", "induced_velocity", "jet_
            "ground_effect_ratio", "wash_at_points"]
 
 
+_SQRT2 = math.sqrt(2.0)
+
+
 def induced_velocity(thrust: float, radius: float, rho: float) -> float:
     """Hover induced velocity of one rotor, m/s: sqrt(T / (2 rho pi R^2))."""
     return math.sqrt(max(thrust, 0.0) / (2.0 * rho * math.pi * radius * radius))
@@ -110,17 +113,6 @@ class RotorGeometry:
                    cfg.airframe.rotor_radius_per_arm * arm, (2.0 * half) ** 2, cfg.vehicle(name).mass_kg)
 
 
-def _rot(q: Sequence[float]) -> tuple[tuple[float, float, float], ...]:
-    w, x, y, z = q
-    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
-
-
-def _to_world(p, rot, local):
-    return [p[k] + rot[k][0] * local[0] + rot[k][1] * local[1] + rot[k][2] * local[2] for k in range(3)]
-
-
 @dataclass
 class WashAt:
     """The upper vehicle's wash where the lower one is: per lower rotor (m/s), at its hub, and its direction."""
@@ -133,26 +125,53 @@ class WashAt:
 def wash_at_points(points: Sequence[Sequence[float]], src_p, src_q, src_thrusts: Sequence[float],
                    geom: RotorGeometry, rho: float, core_diameters: float, spread: float
                    ) -> tuple[list[float], tuple[float, float, float]]:
-    """Wash speed of the source vehicle at each world point (momentum-flux sum over its rotor jets)."""
-    rot = _rot(src_q)
-    ax = (rot[0][2], rot[1][2], rot[2][2])           # thrust axis b3 (world)
+    """Wash speed of the source vehicle at each world point (momentum-flux sum over its rotor jets).
+
+    The 1 kHz loop's hottest function: ``jet_velocity`` and ``induced_velocity`` are inlined with their constants
+    hoisted, the same floating-point operations in the same order (bit-identical to composing them; a unit test
+    checks that)."""
+    sqrt, exp = math.sqrt, math.exp
+    w, x, y, z = src_q
+    r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    ax0, ax1, ax2 = r02, r12, r22                      # thrust axis b3 (world)
+    radius = geom.radius
+    r_sq = radius * radius
+    disc = 2.0 * rho * math.pi * radius * radius       # induced_velocity's denominator
+    core = core_diameters * _SQRT2 * radius
+    b_disc = radius / _SQRT2
+    px, py, pz = src_p[0], src_p[1], src_p[2]
     sources = []
-    for local, t in zip(geom.rotors, src_thrusts):
-        sources.append((_to_world(src_p, rot, local), induced_velocity(t, geom.radius, rho)))
+    for (l0, l1, l2), t in zip(geom.rotors, src_thrusts):
+        v_h = sqrt(max(t, 0.0) / disc)
+        if v_h <= 0.0:
+            continue                                   # jet_velocity is 0: adds nothing
+        sources.append((px + r00 * l0 + r01 * l1 + r02 * l2, py + r10 * l0 + r11 * l1 + r12 * l2,
+                        pz + r20 * l0 + r21 * l1 + r22 * l2, v_h))
     out = []
     for pt in points:
         acc = 0.0
-        for c, v_h in sources:
-            dx, dy, dz = pt[0] - c[0], pt[1] - c[1], pt[2] - c[2]
-            along = dx * ax[0] + dy * ax[1] + dz * ax[2]
-            z = -along
-            if z <= 0.0:
+        qx, qy, qz = pt[0], pt[1], pt[2]
+        for cx, cy, cz, v_h in sources:
+            dx, dy, dz = qx - cx, qy - cy, qz - cz
+            along = dx * ax0 + dy * ax1 + dz * ax2
+            zz = -along
+            if zz <= 0.0:
                 continue
-            r2 = max(dx * dx + dy * dy + dz * dz - along * along, 0.0)
-            u = jet_velocity(v_h, geom.radius, z, math.sqrt(r2), core_diameters, spread)
+            r2 = dx * dx + dy * dy + dz * dz - along * along
+            if r2 < 0.0:                               # max(r2, 0.0), NaN and -0.0 alike
+                r2 = 0.0
+            # jet_velocity(v_h, radius, zz, sqrt(r2), core_diameters, spread), inlined
+            u = v_h * (1.0 + zz / sqrt(zz * zz + r_sq))
+            if zz > core:
+                u *= core / zz
+            b = b_disc + spread * zz
+            r = sqrt(r2)
+            u = u * exp(-(r * r) / (b * b))
             acc += u * u
-        out.append(math.sqrt(acc))
-    return out, (-ax[0], -ax[1], -ax[2])
+        out.append(sqrt(acc))
+    return out, (-ax0, -ax1, -ax2)
 
 
 class ProximityAero:
@@ -168,37 +187,56 @@ class ProximityAero:
         self.g = cfg.world.gravity
         self.enabled = self.wake.enabled or self.ground.enabled
         self.last_wash: dict[str, WashAt | None] = {name: None for name in names}
+        # per-geometry constants of the 1 kHz loop, computed once (same expressions as where they are used)
+        self._reach = {name: g.reach for name, g in self.geoms.items()}
+        self._ground_zone = {name: 10.0 * g.radius + g.reach for name, g in self.geoms.items()}
+        w = self.wake
+        self._disc = {name: 2.0 * w.air_density * math.pi * g.radius * g.radius for name, g in self.geoms.items()}
 
     def interaction(self, lower: str, low_p, low_q, upper: str, up_p, up_q, up_thrusts) -> WashAt | None:
         """The upper vehicle's wash on the lower one, or None when the lower is not below it / out of range."""
         w = self.wake
-        gl, gu = self.geoms[lower], self.geoms[upper]
         dz = up_p[2] - low_p[2]
         if dz <= 0.0 or dz > w.max_range_m:
             return None
-        reach = max(math.hypot(x, y) for x, y, _ in gu.rotors) + max(math.hypot(x, y) for x, y, _ in gl.rotors)
-        b = gu.radius / math.sqrt(2.0) + w.spread_rate * dz
+        gl, gu = self.geoms[lower], self.geoms[upper]
+        reach = self._reach[upper] + self._reach[lower]
+        b = gu.radius / _SQRT2 + w.spread_rate * dz
         if math.hypot(up_p[0] - low_p[0], up_p[1] - low_p[1]) > reach + 4.0 * b:
             return None
-        rot = _rot(low_q)
-        pts = [_to_world(low_p, rot, local) for local in gl.rotors] + [list(low_p)]
+        wq, x, y, z = low_q
+        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - wq * z), 2 * (x * z + wq * y)
+        r10, r11, r12 = 2 * (x * y + wq * z), 1 - 2 * (x * x + z * z), 2 * (y * z - wq * x)
+        r20, r21, r22 = 2 * (x * z - wq * y), 2 * (y * z + wq * x), 1 - 2 * (x * x + y * y)
+        px, py, pz = low_p[0], low_p[1], low_p[2]
+        pts = [(px + r00 * l0 + r01 * l1 + r02 * l2, py + r10 * l0 + r11 * l1 + r12 * l2,
+                pz + r20 * l0 + r21 * l1 + r22 * l2) for l0, l1, l2 in gl.rotors]
+        pts.append((px, py, pz))
         speeds, direction = wash_at_points(pts, up_p, up_q, up_thrusts, gu, w.air_density, w.core_length_diameters,
                                            w.spread_rate)
         return WashAt(speeds[:N_ROTORS], speeds[N_ROTORS], direction)
 
     def thrust_factors(self, name: str, p, q, thrusts: Sequence[float], wash: WashAt | None) -> list[float] | None:
         """Per-rotor factors on the commanded thrusts (wash loss x ground effect), None when all are 1."""
-        geom = self.geoms[name]
         factors = None
         if wash is not None and self.wake.enabled:
-            w = self.wake
-            factors = [1.0 - thrust_loss_fraction(u, t, geom.radius, w.air_density, w.thrust_loss_gain)
-                       for u, t in zip(wash.rotors, thrusts)]
+            # 1 - thrust_loss_fraction(u, t, ...), inlined (the same operations)
+            gain, disc, sqrt = self.wake.thrust_loss_gain, self._disc[name], math.sqrt
+            factors = []
+            for u, t in zip(wash.rotors, thrusts):
+                v_h = sqrt(max(t, 0.0) / disc)
+                if v_h <= 0.0:
+                    factors.append(1.0 - 0.0)
+                else:
+                    f = gain * u / v_h
+                    factors.append(1.0 - (f if f < 1.0 else 1.0))
         # beyond 10 rotor radii up the gain is below 0.07 %: not computed (the 1 kHz loop's time)
-        if self.ground.enabled and p[2] < 10.0 * geom.radius + geom.reach:
-            rot = _rot(q)
-            ge = [ground_effect_ratio(_to_world(p, rot, local)[2], geom.radius, self.ground.max_ratio)
-                  for local in geom.rotors]
+        if self.ground.enabled and p[2] < self._ground_zone[name]:
+            geom = self.geoms[name]
+            wq, x, y, z = q
+            r20, r21, r22 = 2 * (x * z - wq * y), 2 * (y * z + wq * x), 1 - 2 * (x * x + y * y)
+            pz, radius, cap = p[2], geom.radius, self.ground.max_ratio
+            ge = [ground_effect_ratio(pz + r20 * l0 + r21 * l1 + r22 * l2, radius, cap) for l0, l1, l2 in geom.rotors]
             if any(g != 1.0 for g in ge):
                 factors = ge if factors is None else [f * g for f, g in zip(factors, ge)]
         return factors

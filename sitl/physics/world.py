@@ -145,10 +145,10 @@ class World:
             self._step_once()
 
     def _read_state(self) -> None:
-        qpos = self.physics.qpos.tolist()
-        qvel = self.physics.qvel.tolist()
+        ph = self.physics
+        qpos, qvel, forces = ph.qpos.tolist(), ph.qvel.tolist(), ph.actuator_force.tolist()
         for body in self._rigid:
-            body.read(qpos, qvel)
+            body.read(qpos, qvel, forces)
 
     def _step_once(self) -> None:
         wind = self.wind

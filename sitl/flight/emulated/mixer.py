@@ -31,12 +31,15 @@ class QuadMixer:
     def mix(self, collective: float, tx: float, ty: float, tz: float) -> list[float]:
         tmax = self.max_thrust
         c = collective * 0.25
-        rp = [a * tx + b * ty for a, b in self._rp]
-        yaw = [k * tz for k in self._yaw]
-        out = [c + r + y for r, y in zip(rp, yaw)]
-        lo, hi = min(out), max(out)
-        if lo >= 0.0 and hi <= tmax:
+        # unrolled over the four rotors (the 1 kHz loop): the same products and sums as the list forms below
+        (a0, b0), (a1, b1), (a2, b2), (a3, b3) = self._rp
+        k0, k1, k2, k3 = self._yaw
+        r0, r1, r2, r3 = a0 * tx + b0 * ty, a1 * tx + b1 * ty, a2 * tx + b2 * ty, a3 * tx + b3 * ty
+        y0, y1, y2, y3 = k0 * tz, k1 * tz, k2 * tz, k3 * tz
+        out = [c + r0 + y0, c + r1 + y1, c + r2 + y2, c + r3 + y3]
+        if min(out) >= 0.0 and max(out) <= tmax:
             return out
+        rp, yaw = [r0, r1, r2, r3], [y0, y1, y2, y3]
         self.saturated_steps += 1
         rlo, rhi = min(rp), max(rp)
         spread = rhi - rlo
