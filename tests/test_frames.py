@@ -199,3 +199,25 @@ def test_thrust_map_rejects_bad_parameters():
         ThrustMap(max_thrust_per_mass=0.0, hover_thrust=0.5)
     with pytest.raises(ValueError):
         ThrustMap(max_thrust_per_mass=19.62, hover_thrust=float("nan"))
+
+
+def test_single_quaternion_fast_paths_are_bit_identical_to_the_numpy_forms():
+    # the wire conversions of one quaternion run on Python floats; they must equal the broadcasting forms exactly
+    from offboard.link import frames as F
+
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        q = rng.normal(size=4) * rng.choice([1.0, 1e-3, 10.0], 4)
+        if rng.random() < 0.2:
+            q[rng.integers(4)] = 0.0
+        slow = F.quat_canonical(F.quat_multiply(F.quat_multiply(F.Q_NED_ENU, q), F.Q_FLU_FRD))
+        assert F.quat_enu_flu_to_ned_frd(q).tobytes() == slow.tobytes()
+        slow = F.quat_canonical(F.quat_multiply(F.quat_multiply(F.quat_conjugate(F.Q_NED_ENU), q),
+                                                F.quat_conjugate(F.Q_FLU_FRD)))
+        assert F.quat_ned_frd_to_enu_flu(q).tobytes() == slow.tobytes()
+        r, p, y = rng.uniform(-3.0, 3.0, 3)
+        cr, sr, cp, sp = math.cos(r / 2), math.sin(r / 2), math.cos(p / 2), math.sin(p / 2)
+        cy, sy = math.cos(y / 2), math.sin(y / 2)
+        slow = F.quat_canonical(np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                                          cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]))
+        assert F.quat_from_euler_zyx(r, p, y).tobytes() == slow.tobytes()

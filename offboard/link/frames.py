@@ -123,13 +123,48 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return _rotation(q).apply(np.asarray(v, dtype=float))
 
 
+# The per-message conversions of one quaternion run on Python floats: the same products and sums as
+# quat_multiply / quat_canonical (element-wise float64 arithmetic is the same IEEE operation either way, and
+# numpy's norm over the last axis adds the squares in order), at a tenth of numpy's per-call cost.
+_Q_NED_ENU_T = tuple(Q_NED_ENU.tolist())
+_Q_FLU_FRD_T = tuple(Q_FLU_FRD.tolist())
+_Q_NED_ENU_CONJ_T = tuple(quat_conjugate(Q_NED_ENU).tolist())   # signed zeros kept as numpy makes them
+_Q_FLU_FRD_CONJ_T = tuple(quat_conjugate(Q_FLU_FRD).tolist())
+
+
+def _qmul(a, b) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _canonical4(q) -> np.ndarray:
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array((-w, -x, -y, -z) if w < 0.0 else (w, x, y, z))
+
+
+def _single(q) -> list[float] | None:
+    """q as 4 Python floats when it is one quaternion (else None: the broadcasting numpy path)."""
+    arr = np.asarray(q, dtype=float)
+    return arr.tolist() if arr.shape == (4,) else None
+
+
 def quat_enu_flu_to_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
     """Attitude ENU/FLU -> NED/FRD (the MAVLink quaternion), canonical sign w >= 0."""
+    one = _single(q_enu_flu)
+    if one is not None:
+        return _canonical4(_qmul(_qmul(_Q_NED_ENU_T, one), _Q_FLU_FRD_T))
     return quat_canonical(quat_multiply(quat_multiply(Q_NED_ENU, q_enu_flu), Q_FLU_FRD))
 
 
 def quat_ned_frd_to_enu_flu(q_ned_frd: np.ndarray) -> np.ndarray:
     """Attitude NED/FRD -> ENU/FLU; both fixed rotations are their own inverses (180 deg turns)."""
+    one = _single(q_ned_frd)
+    if one is not None:
+        return _canonical4(_qmul(_qmul(_Q_NED_ENU_CONJ_T, one), _Q_FLU_FRD_CONJ_T))
     return quat_canonical(quat_multiply(quat_multiply(quat_conjugate(Q_NED_ENU), q_ned_frd), quat_conjugate(Q_FLU_FRD)))
 
 
@@ -138,16 +173,8 @@ def quat_from_euler_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return quat_canonical(
-        np.array(
-            [
-                cr * cp * cy + sr * sp * sy,
-                sr * cp * cy - cr * sp * sy,
-                cr * sp * cy + sr * cp * sy,
-                cr * cp * sy - sr * sp * cy,
-            ]
-        )
-    )
+    return _canonical4((cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                        cr * cp * sy - sr * sp * cy))
 
 
 def euler_zyx_from_quat(q: np.ndarray) -> tuple[float, float, float]:

@@ -69,6 +69,10 @@ def default_settings(max_iter: int = 50, tol: float = 1e-7, **overrides: object)
     return s
 
 
+def _floats(values) -> list[float]:
+    return np.asarray(values, dtype=float).ravel().tolist()
+
+
 class SocpSolver:
     """Clarabel ``DefaultSolver`` over a fixed pattern (the only offboard code that imports clarabel). ``P`` must
     be upper triangular CSC. Owns the solver object and updates its values in place; knows nothing of what the
@@ -101,15 +105,17 @@ class SocpSolver:
 
     def update(self, q: np.ndarray | None = None, A_data: np.ndarray | None = None, b: np.ndarray | None = None,
                P_data: np.ndarray | None = None) -> None:
+        # Handed over as lists: the binding reads a numpy array element by element through Python (~250 us for
+        # this problem's ~2,800 values), a list of floats five times faster; the values are the same doubles.
         kw = {}
         if q is not None:
-            kw["q"] = q
+            kw["q"] = _floats(q)
         if b is not None:
-            kw["b"] = b
+            kw["b"] = _floats(b)
         if A_data is not None:
-            kw["A"] = A_data
+            kw["A"] = _floats(A_data)
         if P_data is not None:
-            kw["P"] = P_data
+            kw["P"] = _floats(P_data)
         self._solver.update(**kw)
 
     def solve(self) -> SocpResult:
