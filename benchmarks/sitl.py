@@ -16,7 +16,9 @@ stack is ticked as fast as PX4 answers for ``--px4-seconds``; the table splits t
 capture, contacts, truth log), bridge (sensor model, MAVLink encode/decode, socket send) and waiting for PX4.
 Realistic (issue 14): the same SITL-only lockstep measure on ``configs/realistic.toml`` (Dryden turbulence, rotor
 drag, wake, ground effect, rigid flying target, sensor errors), and the per-trial real-time factor of whole lockstep
-docking trials on it (SITL + companion + planner, ``experiments.lockstep.LockstepTrial``), seeds 1..N.
+docking trials on it and on ``configs/paper.toml`` (SITL + both companions + planner,
+``experiments.lockstep.LockstepTrial``, built and run), seeds 1..N, on wall and CPU time, with the wall time split
+into the SITL's physics world and wire, the two companions and the planner's Clarabel solves.
 """
 
 from __future__ import annotations
@@ -128,6 +130,66 @@ def px4_lockstep_once(config: Path, seed: int, sim_seconds: float, run_dir: Path
         world.close()
 
 
+class _Timed:
+    """Wraps one bound method of an object in place, adding its wall and CPU time to ``totals[key]``."""
+
+    def __init__(self, totals: dict[str, list[float]], key: str, obj: object, name: str) -> None:
+        inner = getattr(obj, name)
+        cell = totals.setdefault(key, [0.0, 0.0])
+
+        def timed(*args, **kwargs):  # noqa: ANN002, ANN003
+            w, c = time.perf_counter(), time.process_time()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                cell[0] += time.perf_counter() - w
+                cell[1] += time.process_time() - c
+        setattr(obj, name, timed)
+
+
+def trial_split(config: Path, seed: int) -> dict[str, float]:
+    """One whole lockstep trial (``experiments.lockstep.LockstepTrial``, built and run, as a campaign does), its
+    real-time factor on wall and on CPU time, and where its wall time went: the SITL's physics world (1 kHz
+    physics, flight controllers, wind, wake), the SITL's wire (sensor errors, telemetry encode, setpoint decode),
+    the target companion, the chaser companion outside the planner's solves, and Clarabel's solves."""
+    from experiments.lockstep import LockstepTrial
+
+    w0, c0 = time.perf_counter(), time.process_time()
+    trial = LockstepTrial(config, seed=seed)
+    totals: dict[str, list[float]] = {}
+    _Timed(totals, "sitl", trial.sitl, "advance")
+    _Timed(totals, "world", trial.sitl.stack.world, "step")
+    _Timed(totals, "target", trial.target, "step")
+    _Timed(totals, "chaser", trial.companion, "step")
+    _Timed(totals, "solve", trial.companion.planner.scp.solver, "solve")
+    result = trial.run()
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    t = {k: v[0] for k, v in totals.items()}
+    return {"rtf": result.sim_time_s / wall, "rtf_cpu": result.sim_time_s / cpu, "wall": wall,
+            "sim": result.sim_time_s, "docked": float(bool(result.docked)), "world": t["world"],
+            "wire": t["sitl"] - t["world"], "target": t["target"], "chaser": t["chaser"] - t["solve"],
+            "solve": t["solve"], "rest": wall - t["sitl"] - t["target"] - t["chaser"]}
+
+
+def print_trials(label: str, runs: list[dict[str, float]]) -> None:
+    """The per-trial real-time factors (median over the seeds) and the median share of each part."""
+    med = statistics.median
+    print(f"{label + ': per-trial lockstep RTF, wall (median of %d)' % len(runs):<58} "
+          f"{med(r['rtf'] for r in runs):>11.2f}x {'>= 5x':>10}")
+    print(f"{label + ': per-trial lockstep RTF, CPU time (median)':<58} {med(r['rtf_cpu'] for r in runs):>11.2f}x")
+    print(f"{label + ': trials docked':<58} {int(sum(r['docked'] for r in runs)):>9d}/{len(runs):<2d}")
+    parts = (("world", "SITL physics world (1 kHz physics, FCs, wind, wake)"),
+             ("wire", "SITL wire (sensor errors, telemetry, setpoints)"),
+             ("target", "target companion (link, publisher)"),
+             ("chaser", "chaser companion, planner solves excluded"),
+             ("solve", "planner: Clarabel solves"),
+             ("rest", "trial loop, build, close"))
+    print(f"  {'where the wall time goes':<56} {'ms / sim s':>12} {'share':>8}")
+    for key, text in parts:
+        ms = med(1000.0 * r[key] / r["sim"] for r in runs)
+        print(f"  {text:<56} {ms:>12.1f} {100.0 * med(r[key] / r['wall'] for r in runs):>7.1f}%")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", type=Path, default=REPO / "configs" / "paper.toml")
@@ -187,23 +249,20 @@ def main() -> int:
             share = statistics.median(r[key] / r["wall"] for r in px4)
             print(f"{label:<44} {us:>16.0f} {100 * share:>7.1f}%")
     if args.realistic_runs > 0:
-        from experiments.lockstep import LockstepTrial
-
         realistic = REPO / "configs" / "realistic.toml"
         rcfg = load_sitl_config(realistic)
         sitl_rtfs = [lockstep_once(rcfg, run + 1, args.lockstep_seconds)[0] for run in range(args.realistic_runs)]
-        trial_rtfs, docked = [], 0
+        # whole trials, realistic and paper profile alternated seed by seed (a shared machine's load then hits
+        # both alike); the wall time split shows which part a change has to make faster
+        trials: dict[str, list[dict[str, float]]] = {"realistic.toml": [], "paper.toml": []}
         for run in range(args.realistic_runs):
-            t0 = time.perf_counter()
-            result = LockstepTrial(realistic, seed=run + 1).run()
-            trial_rtfs.append(result.sim_time_s / (time.perf_counter() - t0))
-            docked += bool(result.docked)
+            for name in trials:
+                trials[name].append(trial_split(REPO / "configs" / name, run + 1))
         print()
         print(f"{'realistic.toml: SITL-only lockstep RTF (median of %d)' % args.realistic_runs:<58} "
               f"{statistics.median(sitl_rtfs):>11.2f}x {'':>10}")
-        print(f"{'realistic.toml: per-trial lockstep RTF, SITL + planner (median)':<58} "
-              f"{statistics.median(trial_rtfs):>11.2f}x {'':>10}")
-        print(f"{'realistic.toml: trials docked':<58} {docked:>9d}/{args.realistic_runs:<2d} {'':>10}")
+        for name, runs in trials.items():
+            print_trials(name, runs)
     ok = statistics.median(rtfs) >= 10.0 and abs(err) <= 2.0
     print(f"\nresult: {'PASS' if ok else 'BELOW TARGET'} (shared 2-core machine: timings are noisy)")
     return 0

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
+from pymap3d.mathfun import cos, radians, sin
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +54,7 @@ class VehiclePlace:
     origin: GeoPoint | None = None
     origin_changes: int = 0  # origins after the first (estimator resets)
     origins_dropped: int = 0  # malformed GPS_GLOBAL_ORIGIN
+    _frames: tuple | None = field(default=None, init=False, repr=False, compare=False)  # to_mission's cache
 
     @property
     def valid(self) -> bool:
@@ -81,13 +83,33 @@ class VehiclePlace:
         self.origin = None
 
     def to_mission(self, position_enu: np.ndarray, velocity_enu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Local ENU (about the vehicle's origin) -> mission ENU, through ECEF. Requires ``valid``."""
-        o, m = self.origin, self.mission_origin
-        assert o is not None
-        p = np.asarray(position_enu, dtype=float)
-        v = np.asarray(velocity_enu, dtype=float)
-        x, y, z = pymap3d.enu2ecef(p[0], p[1], p[2], o.lat_deg, o.lon_deg, o.alt_m)
-        e, n, u = pymap3d.ecef2enu(x, y, z, m.lat_deg, m.lon_deg, m.alt_m)
-        vx, vy, vz = pymap3d.enu2uvw(v[0], v[1], v[2], o.lat_deg, o.lon_deg)
-        ve, vn, vu = pymap3d.uvw2enu(vx, vy, vz, m.lat_deg, m.lon_deg)
-        return np.array([e, n, u], dtype=float), np.array([ve, vn, vu], dtype=float)
+        """Local ENU (about the vehicle's origin) -> mission ENU, through ECEF. Requires ``valid``.
+
+        pymap3d's enu2ecef (about the origin), ecef2enu (about the mission origin), enu2uvw and uvw2enu, with
+        the two points' sines, cosines and ECEF positions computed once per origin (the only transcendental
+        parts); the per-sample arithmetic is pymap3d's, operation for operation, so bit-identical
+        (``tests/test_time_place.py`` checks)."""
+        assert self.origin is not None
+        if self._frames is None or self._frames[0] is not self.origin:
+            self._frames = (self.origin, _trig_and_ecef(self.origin), _trig_and_ecef(self.mission_origin))
+        _, (ocl, osl, oco, oso, ox, oy, oz), (mcl, msl, mco, mso, mx, my, mz) = self._frames
+        e, n, u = np.asarray(position_enu, dtype=float).tolist()
+        ve, vn, vu = np.asarray(velocity_enu, dtype=float).tolist()
+        # enu2uvw about the origin (+ its ECEF position for enu2ecef), then uvw2enu about the mission origin
+        t, w = ocl * u - osl * n, osl * u + ocl * n
+        dx, dy = oco * t - oso * e, oso * t + oco * e
+        dx, dy, dz = ox + dx - mx, oy + dy - my, oz + w - mz
+        t = mco * dx + mso * dy
+        p = (-mso * dx + mco * dy, -msl * t + mcl * dz, mcl * t + msl * dz)
+        t, w = ocl * vu - osl * vn, osl * vu + ocl * vn
+        dx, dy = oco * t - oso * ve, oso * t + oco * ve
+        t = mco * dx + mso * dy
+        v = (-mso * dx + mco * dy, -msl * t + mcl * w, mcl * t + msl * w)
+        return np.array(p, dtype=float), np.array(v, dtype=float)
+
+
+def _trig_and_ecef(point: GeoPoint) -> tuple[float, ...]:
+    """cos, sin of latitude and longitude, and the ECEF position, of one origin (as pymap3d computes them)."""
+    lat, lon = radians(point.lat_deg), radians(point.lon_deg)
+    x, y, z = pymap3d.geodetic2ecef(point.lat_deg, point.lon_deg, point.alt_m)
+    return tuple(float(c) for c in (cos(lat), sin(lat), cos(lon), sin(lon), x, y, z))

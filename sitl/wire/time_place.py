@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
+from pymap3d.mathfun import cos, radians, sin
 
 __all__ = ["GeodeticPoint", "UtcStep", "VehicleTimePlace"]
 
@@ -49,6 +50,38 @@ class OriginReset:
     shift_m: tuple[float, float, float]
 
 
+class _TangentFrame:
+    """pymap3d's ENU <-> ECEF about one WGS84 point with its trigonometry and ECEF origin computed once.
+
+    Telemetry converts every position twice through ECEF (several hundred times a simulated second); in pymap3d
+    only the origin's sines and cosines are transcendental, and they are the same every call. The per-sample
+    arithmetic below is pymap3d's (``enu2uvw``, ``uvw2enu``, ``enu2ecef``, ``ecef2enu``), operation for operation
+    on the same doubles, so the results are bit-identical (``tests/test_time_place.py`` checks)."""
+
+    def __init__(self, point: GeodeticPoint) -> None:
+        self.point = point
+        lat, lon = radians(point.lat_deg), radians(point.lon_deg)
+        self.cl, self.sl, self.co, self.so = float(cos(lat)), float(sin(lat)), float(cos(lon)), float(sin(lon))
+        x0, y0, z0 = pymap3d.geodetic2ecef(point.lat_deg, point.lon_deg, point.alt_m)
+        self.x0, self.y0, self.z0 = float(x0), float(y0), float(z0)
+
+    def enu_to_uvw(self, e: float, n: float, u: float) -> tuple[float, float, float]:
+        t = self.cl * u - self.sl * n
+        w = self.sl * u + self.cl * n
+        return self.co * t - self.so * e, self.so * t + self.co * e, w
+
+    def uvw_to_enu(self, u: float, v: float, w: float) -> tuple[float, float, float]:
+        t = self.co * u + self.so * v
+        return -self.so * u + self.co * v, -self.sl * t + self.cl * w, self.cl * t + self.sl * w
+
+    def enu_to_ecef(self, e: float, n: float, u: float) -> tuple[float, float, float]:
+        du, dv, dw = self.enu_to_uvw(e, n, u)
+        return self.x0 + du, self.y0 + dv, self.z0 + dw
+
+    def ecef_to_enu(self, x: float, y: float, z: float) -> tuple[float, float, float]:
+        return self.uvw_to_enu(x - self.x0, y - self.y0, z - self.z0)
+
+
 @dataclass
 class VehicleTimePlace:
     """Owns one vehicle's boot offset, UTC source and faults, and its current estimator origin (moved by the
@@ -67,6 +100,8 @@ class VehicleTimePlace:
     _origin_enu: np.ndarray = field(default_factory=lambda: np.zeros(3), init=False, repr=False)
 
     def __post_init__(self) -> None:
+        self._mission_frame = _TangentFrame(self.mission_origin)
+        self._origin_frame: _TangentFrame | None = None
         self._origin_enu = np.asarray(self.origin_offset_m, dtype=float).copy()
         self._origin = self._geodetic(self._origin_enu)
 
@@ -102,21 +137,21 @@ class VehicleTimePlace:
         return self._origin
 
     def _geodetic(self, enu: np.ndarray) -> GeodeticPoint:
-        m = self.mission_origin
-        lat, lon, alt = pymap3d.enu2geodetic(float(enu[0]), float(enu[1]), float(enu[2]), m.lat_deg, m.lon_deg,
-                                             m.alt_m)
+        # pymap3d.enu2geodetic about the mission origin: enu2ecef (cached frame), then ecef2geodetic
+        x, y, z = self._mission_frame.enu_to_ecef(float(enu[0]), float(enu[1]), float(enu[2]))
+        lat, lon, alt = pymap3d.ecef2geodetic(x, y, z)
         return GeodeticPoint(float(lat), float(lon), float(alt))
 
     def local_ned(self, position_world: np.ndarray, velocity_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World ENU position/velocity -> NED about this vehicle's own origin, through ECEF (WGS84)."""
-        m, o = self.mission_origin, self.origin
-        p = np.asarray(position_world, dtype=float)
-        v = np.asarray(velocity_world, dtype=float)
-        x, y, z = pymap3d.enu2ecef(p[0], p[1], p[2], m.lat_deg, m.lon_deg, m.alt_m)
-        n, e, d = pymap3d.ecef2ned(x, y, z, o.lat_deg, o.lon_deg, o.alt_m)
-        u, vv, w = pymap3d.enu2uvw(v[0], v[1], v[2], m.lat_deg, m.lon_deg)
-        ve, vn, vu = pymap3d.uvw2enu(u, vv, w, o.lat_deg, o.lon_deg)
-        return np.array([n, e, d], dtype=float), np.array([vn, ve, -vu], dtype=float)
+        m, o = self._mission_frame, self._origin_frame
+        if o is None or o.point is not self.origin:
+            o = self._origin_frame = _TangentFrame(self.origin)
+        p0, p1, p2 = np.asarray(position_world, dtype=float).tolist()
+        v0, v1, v2 = np.asarray(velocity_world, dtype=float).tolist()
+        e, n, u = o.ecef_to_enu(*m.enu_to_ecef(p0, p1, p2))       # pymap3d.ecef2ned: (n, e, -u)
+        ve, vn, vu = o.uvw_to_enu(*m.enu_to_uvw(v0, v1, v2))
+        return np.array([n, e, -u], dtype=float), np.array([vn, ve, -vu], dtype=float)
 
     def geodetic(self, position_world: np.ndarray) -> GeodeticPoint:
         """World ENU -> WGS84 (GLOBAL_POSITION_INT, GPS_RAW_INT)."""
