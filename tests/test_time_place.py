@@ -176,9 +176,18 @@ def test_place_drops_a_nan_origin_and_converts_through_wgs84():
     np.testing.assert_allclose(v, [0.2, 0.0, 0.0], atol=1e-6)
 
 
+def _through_ecef(p, v, src, dst):
+    """pymap3d's own ENU (about ``src``) -> ECEF -> ENU (about ``dst``) of a position and a velocity."""
+    import pymap3d
+
+    x, y, z = pymap3d.enu2ecef(p[0], p[1], p[2], src.lat_deg, src.lon_deg, src.alt_m)
+    e, n, u = pymap3d.ecef2enu(x, y, z, dst.lat_deg, dst.lon_deg, dst.alt_m)
+    vx, vy, vz = pymap3d.enu2uvw(v[0], v[1], v[2], src.lat_deg, src.lon_deg)
+    return (e, n, u), pymap3d.uvw2enu(vx, vy, vz, dst.lat_deg, dst.lon_deg)
+
+
 def test_cached_tangent_frames_are_bit_identical_to_pymap3d():
     # local_ned / geodetic keep the origins' trigonometry; the per-sample arithmetic must stay pymap3d's exactly
-    import numpy as np
     import pymap3d
 
     from sitl.wire.time_place import GeodeticPoint, VehicleTimePlace
@@ -187,15 +196,11 @@ def test_cached_tangent_frames_are_bit_identical_to_pymap3d():
     for lat, lon, alt in ((47.397742, 8.545594, 488.0), (-33.9, 151.2, 12.5), (0.0, 0.0, 0.0)):
         m = GeodeticPoint(lat, lon, alt)
         tp = VehicleTimePlace(m, origin_offset_m=tuple(rng.normal(0.0, 30.0, 3)))
-        o = tp.origin
         for _ in range(200):
             p, v = rng.normal(0.0, 20.0, 3), rng.normal(0.0, 3.0, 3)
             pos, vel = tp.local_ned(p, v)
-            x, y, z = pymap3d.enu2ecef(p[0], p[1], p[2], m.lat_deg, m.lon_deg, m.alt_m)
-            want_pos = np.array(pymap3d.ecef2ned(x, y, z, o.lat_deg, o.lon_deg, o.alt_m), dtype=float)
-            u, vv, w = pymap3d.enu2uvw(v[0], v[1], v[2], m.lat_deg, m.lon_deg)
-            ve, vn, vu = pymap3d.uvw2enu(u, vv, w, o.lat_deg, o.lon_deg)
-            assert pos.tobytes() == want_pos.tobytes()
+            (e, n, u), (ve, vn, vu) = _through_ecef(p, v, m, tp.origin)     # NED: (n, e, -u)
+            assert pos.tobytes() == np.array([n, e, -u], dtype=float).tobytes()
             assert vel.tobytes() == np.array([vn, ve, -vu], dtype=float).tobytes()
             g = tp.geodetic(p)
             want = pymap3d.enu2geodetic(float(p[0]), float(p[1]), float(p[2]), m.lat_deg, m.lon_deg, m.alt_m)
@@ -203,19 +208,14 @@ def test_cached_tangent_frames_are_bit_identical_to_pymap3d():
 
 
 def test_place_to_mission_is_bit_identical_to_pymap3d():
-    import pymap3d
-
     rng = np.random.default_rng(12)
     mission = GeoPoint(47.397742, 8.545594, 488.0)
     place = VehiclePlace(mission)
     for origin in (GeoPoint(47.3978, 8.5457, 489.5), GeoPoint(47.3970, 8.5440, 480.0)):
         assert place.on_origin(origin)
-        o, m = origin, mission
         for _ in range(200):
             p, v = rng.normal(0.0, 20.0, 3), rng.normal(0.0, 3.0, 3)
             got_p, got_v = place.to_mission(p, v)
-            x, y, z = pymap3d.enu2ecef(p[0], p[1], p[2], o.lat_deg, o.lon_deg, o.alt_m)
-            want_p = np.array(pymap3d.ecef2enu(x, y, z, m.lat_deg, m.lon_deg, m.alt_m), dtype=float)
-            vx, vy, vz = pymap3d.enu2uvw(v[0], v[1], v[2], o.lat_deg, o.lon_deg)
-            want_v = np.array(pymap3d.uvw2enu(vx, vy, vz, m.lat_deg, m.lon_deg), dtype=float)
-            assert got_p.tobytes() == want_p.tobytes() and got_v.tobytes() == want_v.tobytes()
+            want_p, want_v = _through_ecef(p, v, origin, mission)
+            assert got_p.tobytes() == np.array(want_p, dtype=float).tobytes()
+            assert got_v.tobytes() == np.array(want_v, dtype=float).tobytes()
