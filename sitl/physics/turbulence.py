@@ -98,6 +98,8 @@ class DrydenWind:
             chol = np.linalg.cholesky(p + 1e-18 * np.eye(2))
             states.append((chol @ rng.standard_normal(2)).tolist())
         self._xv, self._xw = states
+        self._fv, self._fw = ((a[0][0], a[0][1], a[1][0], a[1][1], b[0], b[1], c[0], c[1], dd)
+                              for a, b, c, dd in self._vw)
         self._gust_p = d.gust_rate_per_min / 60.0 * dt
         self._gust_t = -1.0          # time into the current gust; < 0 = none
         self._gust_dir = (1.0, 0.0)
@@ -124,14 +126,17 @@ class DrydenWind:
         au, bu, cu, du = self._u
         self._xu = xu = au * self._xu + bu * nu
         u = cu * xu + du * nu
-        out = []
-        for (a, b, c, d), x, n in ((self._vw[0], self._xv, nv), (self._vw[1], self._xw, nw)):
-            x0, x1 = x
-            y = c[0] * x0 + c[1] * x1 + d * n
-            x[0] = a[0][0] * x0 + a[0][1] * x1 + b[0] * n
-            x[1] = a[1][0] * x0 + a[1][1] * x1 + b[1] * n
-            out.append(y)
-        v, w = out
+        # the two second-order filters (v, w), unrolled: y = c x + d n, x <- A x + b n (the 1 kHz loop)
+        (a00, a01, a10, a11, b0, b1, c0, c1, d), x = self._fv, self._xv
+        x0, x1 = x
+        v = c0 * x0 + c1 * x1 + d * nv
+        x[0] = a00 * x0 + a01 * x1 + b0 * nv
+        x[1] = a10 * x0 + a11 * x1 + b1 * nv
+        (a00, a01, a10, a11, b0, b1, c0, c1, d), x = self._fw, self._xw
+        x0, x1 = x
+        w = c0 * x0 + c1 * x1 + d * nw
+        x[0] = a00 * x0 + a01 * x1 + b0 * nw
+        x[1] = a10 * x0 + a11 * x1 + b1 * nw
         ex, ey = self._ex, self._ey
         tx, ty = u * ex - v * ey, u * ey + v * ex          # v is 90 deg left of downwind
         self.turbulence = (tx, ty, w)

@@ -25,17 +25,22 @@ from sitl.config_realism import SensorsConfig
 
 __all__ = ["DelayLine", "SensorErrors", "rotate_body"]
 
+_BLOCK = 1024
+
 
 class _GaussMarkov3:
     def __init__(self, std: float, tau: float, rng: np.random.Generator) -> None:
         self.std, self.tau = float(std), float(tau)
         self.value = rng.standard_normal(3) * self.std if self.std > 0 else np.zeros(3)
 
-    def advance(self, dt: float, n: np.ndarray) -> None:
+    def advance(self, dt: float, n) -> None:  # noqa: ANN001 - three standard normals
         if self.std <= 0 or dt <= 0:
             return
         a = math.exp(-dt / self.tau)
-        self.value = a * self.value + self.std * math.sqrt(1.0 - a * a) * n
+        c = self.std * math.sqrt(1.0 - a * a)
+        # a b + c n per axis on Python floats: numpy's element-wise operations, without its per-call cost
+        v0, v1, v2 = self.value.tolist()
+        self.value = np.array((a * v0 + c * n[0], a * v1 + c * n[1], a * v2 + c * n[2]))
 
 
 def rotate_body(q: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
@@ -63,6 +68,18 @@ class SensorErrors:
         self.attitude = _GaussMarkov3(math.radians(cfg.attitude.bias_deg), cfg.attitude.bias_tau_s, rng)
         self._att_noise = math.radians(cfg.attitude.noise_deg)
         self._t: float | None = None
+        # This stream's normals drawn a block at a time and handed out in order: numpy's generator yields the same
+        # sequence whether drawn 9 and 3 at a time or 1024 at once (one call per block, not two per message).
+        self._normals: list[float] = []
+        self._next = 0
+
+    def _draw(self, k: int) -> list[float]:
+        i = self._next
+        if i + k > len(self._normals):
+            self._normals = self._normals[i:] + self._rng.standard_normal(_BLOCK).tolist()
+            i = 0
+        self._next = i + k
+        return self._normals[i:i + k]
 
     @staticmethod
     def active(cfg: SensorsConfig) -> bool:
@@ -73,7 +90,7 @@ class SensorErrors:
         if self._t is not None:
             dt = now_s - self._t
             if dt > 0:
-                n = self._rng.standard_normal(9)
+                n = self._draw(9)
                 self.position.advance(dt, n[0:3])
                 self.velocity.advance(dt, n[3:6])
                 self.attitude.advance(dt, n[6:9])
@@ -83,7 +100,7 @@ class SensorErrors:
         """This message's attitude error (bias + white noise), body rotation vector, rad."""
         err = self.attitude.value
         if self._att_noise > 0:
-            err = err + self._att_noise * self._rng.standard_normal(3)
+            err = err + self._att_noise * np.array(self._draw(3))
         return err
 
 
