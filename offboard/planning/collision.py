@@ -70,6 +70,7 @@ class ChaserTargetDistance:
         rc = np.array([s.bounding_radius for s in self.shapes_c])
         rt = np.array([s.bounding_radius for s in self.shapes_t])
         self._pair_i, self._pair_j = (a.ravel() for a in np.meshgrid(np.arange(nc), np.arange(nt), indexing="ij"))
+        self._pairs = list(zip(self._pair_i.tolist(), (self._pair_j + nc).tolist()))  # geom ids, as ints
         self._pair_offset = self._offset_c[self._pair_i] - self._offset_t[self._pair_j]  # (pairs, 3)
         self._pair_radius = rc[self._pair_i] + rt[self._pair_j]
         self._nc = nc
@@ -85,9 +86,10 @@ class ChaserTargetDistance:
         m, dat, ft = self._model, self._data, self._fromto
         dat.geom_xpos[: self._nc] = self._offset_c + rel
         best, grad = math.inf, np.zeros(3)
-        for p in pairs:
-            i, j = int(self._pair_i[p]), int(self._pair_j[p])
-            d = mujoco.mj_geomDistance(m, dat, i, self._nc + j, 10.0, ft)
+        geoms = self._pairs
+        for p in pairs.tolist():
+            i, j = geoms[p]
+            d = mujoco.mj_geomDistance(m, dat, i, j, 10.0, ft)
             if d < best:
                 best = d
                 diff = ft[0:3] - ft[3:6]
@@ -95,7 +97,7 @@ class ChaserTargetDistance:
                 if n > 1e-9:
                     grad = diff / (n if d >= 0 else -n)  # from geom2 towards geom1 in both cases
                 else:  # touching: fall back to the centre-to-centre direction
-                    c = dat.geom_xpos[i] - dat.geom_xpos[self._nc + j]
+                    c = dat.geom_xpos[i] - dat.geom_xpos[j]
                     grad = c / max(np.linalg.norm(c), 1e-9)
         return best, grad
 

@@ -71,6 +71,7 @@ class World:
         self._kinematic = tuple(self.kinematic.values())
         self._chaser, self._target = self.bodies["chaser"], self.bodies["target"]
         self._capture = CaptureMonitor(cfg, ph)
+        self._no_wash_set = False   # True while every body's wash terms are known to be None (skip re-setting)
         aero = ProximityAero(cfg, VEHICLES)
         self.aero: ProximityAero | None = aero if aero.enabled else None
         if self.aero is not None:
@@ -179,16 +180,17 @@ class World:
         """Each vehicle's wash on the other (only on the one below; none after capture), before the rotors act."""
         aero = self.aero
         c, tg = self._chaser, self._target
-        if self._capture.captured:
+        if self._capture.captured or not aero.wake.enabled:
             washes = {"chaser": None, "target": None}
-        elif aero.wake.enabled:
+            if self._no_wash_set:
+                return          # nothing changed since the last step: no wash, no push, no extra acceleration
+        else:
             washes = {
                 "target": aero.interaction("target", tg.p, tg.q, "chaser", c.p, c.q, c.rotor_forces()),
                 "chaser": aero.interaction("chaser", c.p, c.q, "target", tg.p, tg.q, tg.rotor_forces()),
             }
-        else:
-            washes = {"chaser": None, "target": None}
         aero.last_wash = washes
+        self._no_wash_set = washes["chaser"] is None and washes["target"] is None
         for name, body in self._named_bodies:
             wash = washes[name]
             push = aero.push(name, wash)
