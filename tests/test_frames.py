@@ -221,3 +221,20 @@ def test_single_quaternion_fast_paths_are_bit_identical_to_the_numpy_forms():
         slow = F.quat_canonical(np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
                                           cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]))
         assert F.quat_from_euler_zyx(r, p, y).tobytes() == slow.tobytes()
+
+
+def test_per_sample_rotations_are_bit_identical_to_scipy_rotation():
+    # attitude_from_tilt / thrust_accel_world / tilt_from_attitude call scipy's kernels without Rotation's dispatch
+    from scipy.spatial.transform import Rotation
+
+    from offboard.link import frames as F
+
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        r, p, y = rng.uniform(-3.2, 3.2, 3) * rng.choice([1.0, 1e-3, 0.0], 3)
+        assert F.attitude_from_tilt(r, p, y).tobytes() == F._wxyz(Rotation.from_euler("XYZ", [r, p, y])).tobytes()
+        q = rng.normal(size=4)
+        q = q / np.linalg.norm(q)
+        d = F._rotation(q).apply(F._E3)
+        assert F.thrust_accel_world(q, 9.5).tobytes() == (d * 9.5).tobytes()
+        assert F.tilt_from_attitude(q) == (math.atan2(-d[1], d[2]), math.atan2(d[0], math.hypot(d[1], d[2])))

@@ -28,6 +28,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+try:
+    # scipy's compiled kernels, which Rotation itself calls for one numpy rotation: its Python-level dispatch
+    # costs ~25 us a call, paid three times per control cycle by the per-sample conversions below. They call the
+    # same kernels on the same arrays (bit-identical; tests/test_frames.py checks), and fall back to the public
+    # API when a scipy without them is installed.
+    from scipy.spatial.transform import _rotation_cy as _ROT_KERNELS
+
+    _ROT_KERNELS.from_quat, _ROT_KERNELS.apply, _ROT_KERNELS.from_euler, _ROT_KERNELS.as_quat  # noqa: B018
+except (ImportError, AttributeError):  # pragma: no cover - other scipy versions
+    _ROT_KERNELS = None
+
 _SQRT_HALF = math.sqrt(0.5)
 
 # q_ned_enu: a 180 deg rotation about the axis (1, 1, 0)/sqrt(2) swaps x/y and flips z.
@@ -189,17 +200,30 @@ def thrust_direction(roll: float, pitch: float) -> np.ndarray:
     return np.array([math.sin(pitch), -math.sin(roll) * cp, math.cos(roll) * cp])
 
 
+def _rotate_one(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``_rotation(q).apply(v)`` for one quaternion (w, x, y, z) and one vector, as Rotation computes it."""
+    q = np.asarray(q, dtype=float)
+    if _ROT_KERNELS is None or q.shape != (4,):
+        return _rotation(q).apply(np.asarray(v, dtype=float))
+    quat = _ROT_KERNELS.from_quat(q[[1, 2, 3, 0]][None, :], normalize=True, copy=True, scalar_first=False)
+    return _ROT_KERNELS.apply(quat, np.asarray(v, dtype=float)[None, :], inverse=False)[0]
+
+
 def attitude_from_tilt(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """q_enu_flu of R = Rx(roll) Ry(pitch) Rz(yaw); its body z axis is ``thrust_direction(roll, pitch)``."""
     for name, value in (("roll", roll), ("pitch", pitch), ("yaw", yaw)):
         if not math.isfinite(value):
             raise ValueError(f"attitude_from_tilt: {name} is not finite ({value})")
-    return _wxyz(Rotation.from_euler("XYZ", [roll, pitch, yaw]))  # intrinsic X-Y-Z: Rx(roll) Ry(pitch) Rz(yaw)
+    if _ROT_KERNELS is None:
+        return _wxyz(Rotation.from_euler("XYZ", [roll, pitch, yaw]))  # intrinsic X-Y-Z: Rx(roll) Ry(pitch) Rz(yaw)
+    raw = _ROT_KERNELS.from_euler("XYZ", np.array([roll, pitch, yaw], dtype=float), degrees=False)
+    xyzw = _ROT_KERNELS.as_quat(raw[None, :], canonical=False, scalar_first=False)[0]
+    return _canonical4(xyzw[[3, 0, 1, 2]].tolist())                  # _wxyz of the same quaternion
 
 
 def tilt_from_attitude(q_enu_flu: np.ndarray) -> tuple[float, float]:
     """(roll, pitch) of the planner's model, read from the body z axis in the world (inverse of thrust_direction)."""
-    d = _rotation(q_enu_flu).apply(_E3)
+    d = _rotate_one(q_enu_flu, _E3)
     pitch = math.atan2(d[0], math.hypot(d[1], d[2]))
     roll = math.atan2(-d[1], d[2])
     return roll, pitch
@@ -217,7 +241,7 @@ def yaw_from_attitude(q_enu_flu: np.ndarray) -> float:
 
 def thrust_accel_world(q_enu_flu: np.ndarray, thrust_accel: float) -> np.ndarray:
     """World ENU acceleration (m/s^2) that collective thrust ``thrust_accel`` produces at attitude q (no gravity)."""
-    return _rotation(q_enu_flu).apply(_E3) * float(thrust_accel)
+    return _rotate_one(q_enu_flu, _E3) * float(thrust_accel)
 
 
 @dataclass(frozen=True)
