@@ -28,6 +28,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+try:
+    # scipy's compiled kernels, which Rotation itself calls for one numpy rotation: its Python-level dispatch
+    # costs ~25 us a call, paid three times per control cycle by the per-sample conversions below. They call the
+    # same kernels on the same arrays (bit-identical; tests/test_frames.py checks), and fall back to the public
+    # API when a scipy without them is installed.
+    from scipy.spatial.transform import _rotation_cy as _ROT_KERNELS
+
+    _ROT_KERNELS.from_quat, _ROT_KERNELS.apply, _ROT_KERNELS.from_euler, _ROT_KERNELS.as_quat  # noqa: B018
+except (ImportError, AttributeError):  # pragma: no cover - other scipy versions
+    _ROT_KERNELS = None
+
 _SQRT_HALF = math.sqrt(0.5)
 
 # q_ned_enu: a 180 deg rotation about the axis (1, 1, 0)/sqrt(2) swaps x/y and flips z.
@@ -123,13 +134,48 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return _rotation(q).apply(np.asarray(v, dtype=float))
 
 
+# The per-message conversions of one quaternion run on Python floats: the same products and sums as
+# quat_multiply / quat_canonical (element-wise float64 arithmetic is the same IEEE operation either way, and
+# numpy's norm over the last axis adds the squares in order), at a tenth of numpy's per-call cost.
+_Q_NED_ENU_T = tuple(Q_NED_ENU.tolist())
+_Q_FLU_FRD_T = tuple(Q_FLU_FRD.tolist())
+_Q_NED_ENU_CONJ_T = tuple(quat_conjugate(Q_NED_ENU).tolist())   # signed zeros kept as numpy makes them
+_Q_FLU_FRD_CONJ_T = tuple(quat_conjugate(Q_FLU_FRD).tolist())
+
+
+def _qmul(a, b) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _canonical4(q) -> np.ndarray:
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array((-w, -x, -y, -z) if w < 0.0 else (w, x, y, z))
+
+
+def _single(q) -> list[float] | None:
+    """q as 4 Python floats when it is one quaternion (else None: the broadcasting numpy path)."""
+    arr = np.asarray(q, dtype=float)
+    return arr.tolist() if arr.shape == (4,) else None
+
+
 def quat_enu_flu_to_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
     """Attitude ENU/FLU -> NED/FRD (the MAVLink quaternion), canonical sign w >= 0."""
+    one = _single(q_enu_flu)
+    if one is not None:
+        return _canonical4(_qmul(_qmul(_Q_NED_ENU_T, one), _Q_FLU_FRD_T))
     return quat_canonical(quat_multiply(quat_multiply(Q_NED_ENU, q_enu_flu), Q_FLU_FRD))
 
 
 def quat_ned_frd_to_enu_flu(q_ned_frd: np.ndarray) -> np.ndarray:
     """Attitude NED/FRD -> ENU/FLU; both fixed rotations are their own inverses (180 deg turns)."""
+    one = _single(q_ned_frd)
+    if one is not None:
+        return _canonical4(_qmul(_qmul(_Q_NED_ENU_CONJ_T, one), _Q_FLU_FRD_CONJ_T))
     return quat_canonical(quat_multiply(quat_multiply(quat_conjugate(Q_NED_ENU), q_ned_frd), quat_conjugate(Q_FLU_FRD)))
 
 
@@ -138,16 +184,8 @@ def quat_from_euler_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return quat_canonical(
-        np.array(
-            [
-                cr * cp * cy + sr * sp * sy,
-                sr * cp * cy - cr * sp * sy,
-                cr * sp * cy + sr * cp * sy,
-                cr * cp * sy - sr * sp * cy,
-            ]
-        )
-    )
+    return _canonical4((cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                        cr * cp * sy - sr * sp * cy))
 
 
 def euler_zyx_from_quat(q: np.ndarray) -> tuple[float, float, float]:
@@ -162,17 +200,30 @@ def thrust_direction(roll: float, pitch: float) -> np.ndarray:
     return np.array([math.sin(pitch), -math.sin(roll) * cp, math.cos(roll) * cp])
 
 
+def _rotate_one(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``_rotation(q).apply(v)`` for one quaternion (w, x, y, z) and one vector, as Rotation computes it."""
+    q = np.asarray(q, dtype=float)
+    if _ROT_KERNELS is None or q.shape != (4,):
+        return _rotation(q).apply(np.asarray(v, dtype=float))
+    quat = _ROT_KERNELS.from_quat(q[[1, 2, 3, 0]][None, :], normalize=True, copy=True, scalar_first=False)
+    return _ROT_KERNELS.apply(quat, np.asarray(v, dtype=float)[None, :], inverse=False)[0]
+
+
 def attitude_from_tilt(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """q_enu_flu of R = Rx(roll) Ry(pitch) Rz(yaw); its body z axis is ``thrust_direction(roll, pitch)``."""
     for name, value in (("roll", roll), ("pitch", pitch), ("yaw", yaw)):
         if not math.isfinite(value):
             raise ValueError(f"attitude_from_tilt: {name} is not finite ({value})")
-    return _wxyz(Rotation.from_euler("XYZ", [roll, pitch, yaw]))  # intrinsic X-Y-Z: Rx(roll) Ry(pitch) Rz(yaw)
+    if _ROT_KERNELS is None:
+        return _wxyz(Rotation.from_euler("XYZ", [roll, pitch, yaw]))  # intrinsic X-Y-Z: Rx(roll) Ry(pitch) Rz(yaw)
+    raw = _ROT_KERNELS.from_euler("XYZ", np.array([roll, pitch, yaw], dtype=float), degrees=False)
+    xyzw = _ROT_KERNELS.as_quat(raw[None, :], canonical=False, scalar_first=False)[0]
+    return _canonical4(xyzw[[3, 0, 1, 2]].tolist())                  # _wxyz of the same quaternion
 
 
 def tilt_from_attitude(q_enu_flu: np.ndarray) -> tuple[float, float]:
     """(roll, pitch) of the planner's model, read from the body z axis in the world (inverse of thrust_direction)."""
-    d = _rotation(q_enu_flu).apply(_E3)
+    d = _rotate_one(q_enu_flu, _E3)
     pitch = math.atan2(d[0], math.hypot(d[1], d[2]))
     roll = math.atan2(-d[1], d[2])
     return roll, pitch
@@ -190,7 +241,7 @@ def yaw_from_attitude(q_enu_flu: np.ndarray) -> float:
 
 def thrust_accel_world(q_enu_flu: np.ndarray, thrust_accel: float) -> np.ndarray:
     """World ENU acceleration (m/s^2) that collective thrust ``thrust_accel`` produces at attitude q (no gravity)."""
-    return _rotation(q_enu_flu).apply(_E3) * float(thrust_accel)
+    return _rotate_one(q_enu_flu, _E3) * float(thrust_accel)
 
 
 @dataclass(frozen=True)
