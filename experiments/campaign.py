@@ -14,6 +14,10 @@ paper's numbers for the same case (for the side-by-side table)::
     overrides = { wind = { sigma = 0.1 } }
     paper = { dock_time_s = 5.68, peak_cone_violation_deg = 0.0, energy = 1.24 }
 
+``overrides`` change the world both sides believe in. ``sitl_overrides`` (merged on top of them, for the
+simulator only) change the plant without telling the companion: a heavier vehicle, weaker motors, a slower
+attitude loop, telemetry latency (the mismatch campaign, issue 13). The companion's config never sees them.
+
 A trial is a pure function of (config, overrides, seed): the executor only decides where it runs, so a process
 pool and a Dask cluster give identical results (tests/test_campaign.py checks it on a LocalCluster). On a real
 cluster (``--scheduler tcp://host:8786``) every worker needs this repository installed at the same path and the
@@ -32,7 +36,7 @@ import sys
 import time
 import tomllib
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +53,8 @@ class CaseSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     label: str = Field(min_length=1)
     overrides: dict[str, Any] = Field(default_factory=dict)
+    # the simulated plant only, merged over ``overrides``: what the companion does not know about its vehicle
+    sitl_overrides: dict[str, Any] = Field(default_factory=dict)
     paper: dict[str, float | str] = Field(default_factory=dict)
     sweep_value: float | None = None  # the swept parameter's value, for sweep figures (e.g. cone half-angle)
 
@@ -92,16 +98,19 @@ def load_campaign(path: str | Path) -> Campaign:
     if not camp.config_path.exists():
         raise CampaignError(f"{path}: campaign.config: {camp.config_path} does not exist")
     # Every case's overrides must give a valid config: fail before any trial runs, naming the case.
+    from experiments.lockstep import plant_overrides
     from offboard.config import ConfigError, load_offboard_config
     from sitl.config import SitlConfigError, load_sitl_config
 
     for i, case in enumerate(spec.cases):
         try:
             load_offboard_config(camp.config_path, case.overrides)
-            load_sitl_config(camp.config_path, case.overrides)
+            load_sitl_config(camp.config_path, plant_overrides(case.overrides, case.sitl_overrides))
         except (ConfigError, SitlConfigError) as exc:
-            raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): {exc}") from None
+            which = "sitl_overrides: " if case.sitl_overrides and isinstance(exc, SitlConfigError) else ""
+            raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): {which}{exc}") from None
     return camp
+
 
 
 @dataclass(frozen=True)
@@ -112,6 +121,7 @@ class TrialSpec:
     overrides: dict[str, Any]
     seed: int
     run_dir: str | None
+    sitl_overrides: dict[str, Any] = field(default_factory=dict)   # plant only (CaseSpec.sitl_overrides)
 
 
 def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
@@ -123,8 +133,9 @@ def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
     run_dir = Path(spec.run_dir) if spec.run_dir else None
     if run_dir is None:
         raise CampaignError("a campaign trial needs a run folder (metrics come from the SITL truth log)")
-    write_run_config(run_dir, Path(spec.config), spec.overrides, spec.seed)
-    trial = LockstepTrial(Path(spec.config), spec.seed, run_dir, overrides=spec.overrides)
+    write_run_config(run_dir, Path(spec.config), spec.overrides, spec.seed, sitl_overrides=spec.sitl_overrides)
+    trial = LockstepTrial(Path(spec.config), spec.seed, run_dir, overrides=spec.overrides,
+                          sitl_overrides=spec.sitl_overrides)
     result = trial.run()
     metrics = compute_metrics(load_run_folder(run_dir), trial.cfg)
     row = {
@@ -154,7 +165,8 @@ def trial_specs(camp: Campaign, out_dir: Path, trials: int | None = None) -> lis
         for k in range(n):
             seed = camp.spec.first_seed + k
             run_dir = out_dir / "runs" / f"{i:02d}-{_slug(case.label)}" / f"seed-{seed}"
-            specs.append(TrialSpec(i, case.label, str(camp.config_path), case.overrides, seed, str(run_dir)))
+            specs.append(TrialSpec(i, case.label, str(camp.config_path), case.overrides, seed, str(run_dir),
+                                   dict(case.sitl_overrides)))
     return specs
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from dockconfig.loader import merge
 from offboard.app.companion import ChaserCompanion
 from offboard.config import OffboardConfig, load_offboard_config
 from offboard.app.mission import MissionPhase
@@ -91,7 +92,8 @@ class TrialResult:
 
 
 class LockstepTrial:
-    """Build once, `run()` once. `config` is a TOML path; `overrides` a nested dict merged over it."""
+    """Build once, `run()` once. `config` is a TOML path; `overrides` a nested dict merged over it for both sides;
+    `sitl_overrides` one merged on top of that for the simulated plant only (the companion does not know it)."""
 
     def __init__(
         self,
@@ -102,6 +104,7 @@ class LockstepTrial:
         step_s: float = 0.02,
         after_capture_s: float = 0.5,
         startup_limit_s: float = 10.0,
+        sitl_overrides: dict[str, Any] | None = None,
     ) -> None:
         self.seed = seed
         self.run_dir = run_dir
@@ -109,7 +112,7 @@ class LockstepTrial:
         self.after_capture_s = after_capture_s
         self.startup_limit_s = startup_limit_s  # no OFFBOARD by then: the trial failed to start
         self.cfg: OffboardConfig = load_offboard_config(config, overrides)
-        sitl_cfg = load_sitl_config(config, overrides)
+        sitl_cfg = load_sitl_config(config, plant_overrides(overrides, sitl_overrides))
         self.sitl = LockstepSitl(sitl_cfg, seed, run_dir=None if run_dir is None else run_dir / "sitl")
         clock = lambda: self.sitl.time_s  # noqa: E731 - every clock in a lockstep trial is simulation time
         cfg = self.cfg
@@ -182,9 +185,18 @@ class LockstepTrial:
         self.sitl.close()
 
 
+def plant_overrides(overrides: dict[str, Any] | None, plant: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The simulator's overrides: the shared ``overrides`` with the plant-only ``plant`` merged on top."""
+    if not plant:
+        return overrides
+    return merge(overrides or {}, plant)
+
+
 def run_trial(config: Path, seed: int, run_dir: Path | None = None,
-              overrides: dict[str, Any] | None = None) -> TrialResult:
-    return LockstepTrial(config, seed, run_dir, overrides).run()
+              overrides: dict[str, Any] | None = None,
+              sitl_overrides: dict[str, Any] | None = None) -> TrialResult:
+    return LockstepTrial(config, seed, run_dir, overrides, sitl_overrides=sitl_overrides).run()
 
 
-__all__ = ["LatestSampleChannel", "LockstepTrial", "MissionPhase", "TrialResult", "run_trial"]
+__all__ = ["LatestSampleChannel", "LockstepTrial", "MissionPhase", "TrialResult", "plant_overrides",
+           "run_trial"]

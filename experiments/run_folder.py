@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -148,6 +148,7 @@ class RunFolder:
     config_path: Path                 # the TOML the run used (run_config.json, else the caller's / the default)
     config_overrides: dict[str, Any]
     seed: int | None
+    sitl_overrides: dict[str, Any] = field(default_factory=dict)   # the plant only, merged over config_overrides
 
     def load_offboard_config(self):
         from offboard.config import load_offboard_config
@@ -157,7 +158,10 @@ class RunFolder:
     def load_sitl_config(self):
         from sitl.config import load_sitl_config
 
-        return load_sitl_config(self.config_path, self.config_overrides or None)
+        from dockconfig.loader import merge
+
+        over = merge(self.config_overrides, self.sitl_overrides) if self.sitl_overrides else self.config_overrides
+        return load_sitl_config(self.config_path, over or None)
 
 
 def _str(a: np.ndarray) -> list[str]:
@@ -259,12 +263,15 @@ def read_offboard_log(path: Path) -> OffboardLog:
 
 
 def write_run_config(run_dir: Path, config: Path, overrides: dict[str, Any] | None = None,
-                     seed: int | None = None) -> Path:
-    """Record which config (and overrides, seed) a run used, so ``load_run_folder`` rebuilds the same world."""
+                     seed: int | None = None, sitl_overrides: dict[str, Any] | None = None) -> Path:
+    """Record which config (and overrides, plant-only overrides, seed) a run used, so ``load_run_folder``
+    rebuilds the same world."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     out = run_dir / RUN_CONFIG_FILE
     meta = {"config": str(Path(config).resolve()), "overrides": overrides or {}, "seed": seed}
+    if sitl_overrides:
+        meta["sitl_overrides"] = sitl_overrides
     out.write_text(json.dumps(meta, indent=2))
     return out
 
@@ -279,6 +286,7 @@ def load_run_folder(path: str | Path, config: str | Path | None = None) -> RunFo
     off_path = path / OFFBOARD_LOG_FILE
     offboard = read_offboard_log(off_path) if off_path.exists() else None
     overrides: dict[str, Any] = {}
+    plant: dict[str, Any] = {}
     seed: int | None = None
     cfg_path: Path | None = Path(config) if config is not None else None
     rc = path / RUN_CONFIG_FILE
@@ -288,10 +296,11 @@ def load_run_folder(path: str | Path, config: str | Path | None = None) -> RunFo
         except json.JSONDecodeError as exc:
             raise RunFolderError(f"{rc}: not JSON: {exc.msg}") from None
         overrides = dict(meta.get("overrides") or {})
+        plant = dict(meta.get("sitl_overrides") or {})
         seed = meta.get("seed")
         if cfg_path is None and meta.get("config"):
             cfg_path = Path(meta["config"])
     if cfg_path is None:
         log.warning("%s: no %s; assuming %s", path, RUN_CONFIG_FILE, DEFAULT_CONFIG)
         cfg_path = DEFAULT_CONFIG
-    return RunFolder(path, truth, offboard, cfg_path, overrides, seed)
+    return RunFolder(path, truth, offboard, cfg_path, overrides, seed, plant)

@@ -70,6 +70,11 @@ class AttitudeGains(_Strict):
     rate_i: NonNegVec3 = [5.0, 5.0, 2.0]
     rate_d: NonNegVec3 = [0.0, 0.0, 0.0]
     rate_i_limit: PosVec3 = [2.0, 2.0, 1.0]        # limit on the integrator's angular-acceleration term
+    # A plant-only detuning (the mismatch campaign, issue 13): the loop's response this many times slower than the
+    # gains above give, as a softer-tuned or heavier-inertia airframe would be. Every closed-loop pole is divided by
+    # it (angle_p and rate_p / s, rate_i / s^2, rate_d unchanged), so the step response is the same shape, s times
+    # longer. Never below 1: it can only make the vehicle harder to fly than the planner believes.
+    time_scale: float = Field(default=1.0, ge=1.0, le=10.0)
 
 
 class PositionGains(_Strict):

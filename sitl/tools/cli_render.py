@@ -16,8 +16,11 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from dockconfig.loader import merge
+
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.toml"
-RUN_CONFIG_FILE = "run_config.json"   # written by experiments.run_folder.write_run_config: {"config", "overrides"}
+RUN_CONFIG_FILE = "run_config.json"   # written by experiments.run_folder.write_run_config: {"config", "overrides",
+#                                        "sitl_overrides" (optional)}
 
 log = logging.getLogger("dock-render")
 
@@ -42,10 +45,12 @@ def build_parser() -> argparse.ArgumentParser:
 def _run_config(run: Path, explicit: Path | None) -> tuple[Path, dict]:
     meta_path = run / RUN_CONFIG_FILE
     meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    # the simulated world is the shared overrides with the plant-only ones on top (a mismatch campaign's case)
+    overrides = merge(dict(meta.get("overrides") or {}), dict(meta.get("sitl_overrides") or {}))
     if explicit is not None:
-        return explicit, dict(meta.get("overrides") or {})
+        return explicit, overrides
     if meta.get("config"):
-        return Path(meta["config"]), dict(meta.get("overrides") or {})
+        return Path(meta["config"]), overrides
     log.warning("%s: no %s; assuming %s", run, RUN_CONFIG_FILE, DEFAULT_CONFIG)
     return DEFAULT_CONFIG, {}
 

@@ -19,10 +19,14 @@ class AttitudeController:
     torques only (the mixer turns them into rotor thrusts)."""
 
     def __init__(self, gains: AttitudeGains, inertia: tuple[float, float, float], dt: float) -> None:
-        self._kq = tuple(2.0 * k for k in gains.angle_p)   # 2 * vector part ~ rotation vector for small errors
+        # time_scale k divides every pole of the cascade's characteristic polynomial
+        # s^3 + kp s^2 + (kp kq + ki) s + ki kq, which takes kq / k, kp / k, ki / k^2 (rate_d's term is
+        # dimensionless and stays; the motors' own lag is physics and stays too)
+        ts = gains.time_scale
+        self._kq = tuple(2.0 * k / ts for k in gains.angle_p)   # 2 * vector part ~ rotation vector for small errors
         self._max_rate = tuple(math.radians(r) for r in gains.max_rate_deg_s)
-        self._kp = tuple(gains.rate_p)
-        self._ki = tuple(gains.rate_i)
+        self._kp = tuple(k / ts for k in gains.rate_p)
+        self._ki = tuple(k / ts**2 for k in gains.rate_i)
         self._kd = tuple(g / dt for g in gains.rate_d)
         self._ilim = tuple(gains.rate_i_limit)
         self._j = tuple(inertia)
