@@ -63,6 +63,18 @@ class PlannerConfig(_Strict):
     cone_knots: int = Field(default=25, ge=1, le=200)  # final knots carrying the cone (<= horizon)
     approach_time_constant: float = Field(default=1.0, gt=0)  # descent along the axis decays with this, s
     approach_max_descent_mps: float = Field(default=1.0e3, gt=0)  # ... but never faster than this, m/s
+    # The glide levels off this fraction of docking.eps_p above the docking point instead of at it (0 = the
+    # glide to the docking point). Inside the capture sphere the latch closes once the relative velocity is under
+    # eps_v; not descending further keeps the approach angle of a position error the chaser cannot see (sensor
+    # bias, a target bobbing in the wash) inside the cone (planner.py ``_glide``; docs/results.md "Deviations").
+    capture_hold_fraction: float = Field(default=0.0, ge=0, lt=1)
+    # Creep into the capture sphere: below approach_creep_fraction * eps_p above the docking point the glide
+    # descends at approach_creep_mps (down to the hold height), above it the exponential leads into that speed.
+    # The latch then closes where the true sphere is first entered, at the highest point a position error the
+    # chaser cannot see allows, and slowly enough that the relative velocity is under eps_v (planner.py
+    # ``_creep_heights``; docs/results.md "Deviations"). 0 = off (the exponential glide).
+    approach_creep_mps: float = Field(default=0.0, ge=0)
+    approach_creep_fraction: float = Field(default=1.0, ge=0, le=3)
     obstacle_margin: float = Field(default=0.10, ge=0)  # chord between knots + tracking/estimation error, m
     alpha_min: float = Field(default=0.03, ge=0)  # minimum chaser-target signed distance, m
     collision_activation_margin: float = Field(default=0.3, gt=0)  # bounding-sphere gap that adds a row, m
@@ -93,6 +105,15 @@ class EstimatorConfig(_Strict):
     # window of the target's reported velocities whose line fit gives the prediction's velocity and acceleration
     # (a target drifting in the wind accelerates; target_filter.py), s; 0 = off (the filter's own state)
     target_drift_window_s: float = Field(default=0.0, ge=0)
+    # time constant with which the prediction's acceleration (the drift fit's or the model's) fades over the
+    # horizon, s; 0 = held constant over all of it. A target held by its own flight controller in turbulence and
+    # wash accelerates back and forth: 0.5 a t^2 of a 0.5 s fit over 2.5 s put the predicted docking point a
+    # metre or more away (target_filter.py ``predict_trajectory``; docs/results.md "Deviations")
+    target_accel_decay_s: float = Field(default=0.0, ge=0)
+    # age of the vehicles' telemetry state when it is sent (estimator output delay, link), s; the chaser's
+    # estimate is carried forward by it through the planner's model under the commands in force, and the target's
+    # prediction starts this much later (estimation/latency.py). 0 = off (plan from the reported state)
+    telemetry_latency_s: float = Field(default=0.0, ge=0, le=0.5)
 
 
 class LinkConfig(_Strict):

@@ -19,6 +19,7 @@ import numpy as np
 
 from offboard.config import OffboardConfig
 from offboard.estimation.chaser_filter import ChaserFilter
+from offboard.estimation.latency import advance_state
 from offboard.estimation.target_filter import TargetFilter
 from offboard.estimation.thrust_lag import ThrustLag
 from offboard.link.frames import ThrustMap, attitude_from_tilt, thrust_accel_world, tilt_from_attitude
@@ -280,7 +281,9 @@ class ChaserCompanion:
             p, _ = self.target_filter.state()
             positions = np.repeat(p[None, :], n + 1, axis=0)
             return TargetPrediction(t, dt, positions, np.zeros_like(positions))
-        positions, velocities = self.target_filter.predict_trajectory(t, dt, n)
+        # the target's samples are as old as the chaser's (same telemetry): its prediction starts at the present
+        lag = self.cfg.estimator.telemetry_latency_s
+        positions, velocities = self.target_filter.predict_trajectory(t + lag, dt, n)
         return TargetPrediction(t, dt, positions, velocities)
 
     def _replan(self, t: float, phase: MissionPhase) -> None:
@@ -293,6 +296,7 @@ class ChaserCompanion:
             a_T=self.thrust_lag.a_T,
             w=self.chaser_filter.disturbance,
         )
+        estimate = self._delay_compensated(t, estimate)
         start = time.perf_counter()
         try:
             plan = self.planner.plan(estimate, self._target_prediction(t, phase), _PLANNER_PHASE[phase])
@@ -335,6 +339,20 @@ class ChaserCompanion:
             u0=plan.inputs[0],
             states_p=plan.states[:, :3],
         )
+
+    def _delay_compensated(self, t: float, estimate: ChaserEstimate) -> ChaserEstimate:
+        """The estimate carried over the telemetry latency (``estimator.telemetry_latency_s``) under the current
+        plan's commands; unchanged when that is 0, before the first plan, or if the estimate is not finite (the
+        planner refuses it)."""
+        lag = self.cfg.estimator.telemetry_latency_s
+        if lag <= 0.0 or self.plan is None:
+            return estimate
+        try:
+            x = estimate.as_state()
+        except PlannerInputError:
+            return estimate
+        x = advance_state(self.planner.model, x, self.plan.command_at, t - lag, lag)
+        return ChaserEstimate(p=x[0:3], v=x[3:6], roll=float(x[6]), pitch=float(x[7]), a_T=float(x[8]), w=x[9:12])
 
     def _send_setpoint(self, t: float, rx_wall: float) -> None:
         assert self.plan is not None

@@ -94,6 +94,7 @@ class TargetFilter:
         self._order = 2 if self.model == "cv" else 3  # derivatives per axis in the state
         self._q = float(cfg.target_process_accel_std) ** 2  # type: ignore[attr-defined]
         self._drift_window = float(getattr(cfg, "target_drift_window_s", 0.0) or 0.0)
+        self._accel_decay = float(getattr(cfg, "target_accel_decay_s", 0.0) or 0.0)
         # reported velocities in the drift window; 40 Hz samples, bounded generously
         self._velocities: deque[tuple[float, np.ndarray]] = deque(maxlen=1024)
         # (block function, noise intensity) per model; one entry except for the IMM
@@ -301,6 +302,12 @@ class TargetFilter:
         if fit is not None:
             v, a = fit
         tt = tau[:, None]
+        if self._accel_decay > 0.0:
+            # a(t) = a exp(-t / T): the acceleration of a vehicle that holds its own position is a transient, not
+            # a trend; integrated exactly: v + a T (1 - e), p + v t + a T (t - T (1 - e)), e = exp(-t / T)
+            T = self._accel_decay
+            grow = T * (1.0 - np.exp(-np.maximum(tt, 0.0) / T))
+            return p + v * tt + a * T * (tt - grow), v + a * grow
         positions = p + v * tt + 0.5 * a * tt * tt
         velocities = v + a * tt
         return positions, velocities

@@ -82,6 +82,7 @@ class Planner:
         self._corridor_clearance = self.scp.obstacle_clearance + cfg.planner.corridor_margin
         self._knot_t = self.dt * np.arange(self.N + 1)
         self._decay = np.exp(-self._knot_t / cfg.planner.approach_time_constant)
+        self._hold_height = cfg.planner.capture_hold_fraction * cfg.docking.eps_p   # glide's final height, m
         # lateral distance at which the two hulls cannot touch, plus the activation margin of the distance rows
         self._clear_radius = (max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_c)
                               + max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_t)
@@ -185,18 +186,44 @@ class Planner:
         T = self.cfg.planner.approach_time_constant
         v_max = self.cfg.planner.approach_max_descent_mps
         _, along = self.geometry(x0[PS], pos[0])
-        h0 = max(along, 0.0)
+        # The height the glide levels off at (capture_hold_fraction of eps_p; 0: the docking point). A chaser
+        # below it (a target bobbing up in the wash) gets a reference that climbs back to it the same way.
+        h_f = self._hold_height
+        e0 = max(along, 0.0) - h_f
         # Above h_c = v_max T the exponential would descend faster than v_max: descend at v_max down to h_c,
         # then decay. Still time-invariant (replanning from any height continues the same law), and a slow
         # final descent bounds what the vehicle's last setpoint does if the companion dies (COM_OF_LOSS_T).
-        h_c = v_max * T
-        t_lin = max(h0 - h_c, 0.0) / v_max
         t = self._knot_t
-        height = np.where(t <= t_lin, h0 - v_max * t, min(h0, h_c) * np.exp(-(t - t_lin) / T))  # (N+1,)
+        if self.cfg.planner.approach_creep_mps > 0.0 and e0 >= 0.0:
+            height, speed = self._creep_heights(h_f + e0)
+        else:
+            h_c = v_max * T
+            t_lin = max(e0 - h_c, 0.0) / v_max
+            excess = np.where(t <= t_lin, e0 - v_max * t, min(e0, h_c) * np.exp(-(t - t_lin) / T))  # (N+1,)
+            height, speed = h_f + excess, np.minimum(excess / T, v_max)
         dock = pos + self.offset
         ref = dock - height[:, None] * self.axis
-        vel_ref = vel + np.minimum(height / T, v_max)[:, None] * self.axis  # descending along +axis
+        vel_ref = vel + speed[:, None] * self.axis  # descending along +axis
         return ref, vel_ref
+
+    def _creep_heights(self, h0: float) -> tuple[np.ndarray, np.ndarray]:
+        """(height, descent speed) at the knots of the creeping glide from height ``h0`` (>= the hold height).
+
+        Time-invariant like the exponential (dh/dt depends on h only): above the creep height h_s the excess
+        e = h - h_s obeys de/dt = -(e / T + v_c), so it arrives at h_s with exactly the creep speed v_c (no step
+        in the reference speed), then h descends at v_c down to the hold height h_f and stays there.
+        """
+        pc = self.cfg.planner
+        T, v_c = pc.approach_time_constant, pc.approach_creep_mps
+        h_f = self._hold_height
+        h_s = max(pc.approach_creep_fraction * self.cfg.docking.eps_p, h_f)
+        t = self._knot_t
+        e0 = max(h0 - h_s, 0.0)
+        t1 = T * math.log((e0 + v_c * T) / (v_c * T))  # when the exponential part reaches h_s
+        e = (e0 + v_c * T) * np.exp(-np.minimum(t, t1) / T) - v_c * T
+        h = np.where(t < t1, h_s + e, np.maximum(min(h0, h_s) - v_c * (t - t1), h_f))
+        speed = np.where(t < t1, e / T + v_c, np.where(h > h_f, v_c, 0.0))
+        return h, speed
 
     def _detour(self, x0: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """Offset of the standoff reference that makes a chaser below the docking height go around the target.
