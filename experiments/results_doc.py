@@ -45,8 +45,15 @@ CAMPAIGNS = (
     CampaignEntry("ablation", "configs/campaigns/ablation.toml", "Ablation: the paper's settings where we deviate"),
     CampaignEntry("realistic", "configs/campaigns/realistic.toml",
                   "A world that fights back (configs/realistic.toml): turbulence, wash, a flying target, sensor errors "
-                  "(emulated flight controller, planner untuned)"),
+                  "(emulated flight controller, with the planner and estimator switches of configs/realistic.toml)"),
+    CampaignEntry("realistic_ablation", "configs/campaigns/realistic_ablation.toml",
+                  "Realistic world: each planner and estimator switch of configs/realistic.toml off, and all of them"),
+    CampaignEntry("mismatch", "configs/campaigns/mismatch.toml",
+                  "Plant and model apart (issue 13): the simulated chaser is not what the companion believes, "
+                  "old planner and new planner"),
 )
+# campaigns whose rows switch things off on purpose: not counted in the no-collision goal
+_ABLATIONS = frozenset({"ablation", "realistic_ablation"})
 # (source under --runs, name under docs/img, caption)
 FIGURES = (
     ("scenarios/figures/00-static-target/fig3_panels.png", "results_static_fig3.png",
@@ -64,6 +71,8 @@ COMMANDS = [
     ".venv/bin/dock-campaign configs/campaigns/cone_sweep.toml --out runs/cone_sweep",
     ".venv/bin/dock-campaign configs/campaigns/ablation.toml --out runs/ablation",
     ".venv/bin/dock-campaign configs/campaigns/realistic.toml --out runs/realistic",
+    ".venv/bin/dock-campaign configs/campaigns/realistic_ablation.toml --out runs/realistic_ablation",
+    ".venv/bin/dock-campaign configs/campaigns/mismatch.toml --out runs/mismatch",
     ".venv/bin/python benchmarks/campaign.py --json runs/benchmark.json",
     ".venv/bin/dock-results --runs runs --out docs/results.md",
 ]
@@ -240,16 +249,52 @@ def check_goals(results: dict[str, CampaignResults], bench: dict | None) -> list
     cs = results.get("cone_sweep")
     if cs is not None:
         out.append(_goal_docked(cs.case("cone 10 deg"), 10, "10 deg cone: 10/10 docked"))
-    all_rows = [r for res in results.values() if res.entry.key != "ablation" for c in res.cases for r in c.rows]
+    out += _robust_goals(results)
+    all_rows = [r for res in results.values() if res.entry.key not in _ABLATIONS for c in res.cases for r in c.rows]
     if all_rows:
         coll = sum(int(r["collisions"] or 0) for r in all_rows)
-        out.append(GoalCheck("no collision in any trial (all campaigns but the ablation)",
+        out.append(GoalCheck("no collision in any trial (all campaigns but the ablations)",
                              f"{coll} collisions in {len(all_rows)} trials", coll == 0))
     if bench is not None:
         ok = bench["wall_s"] <= bench["limit_s"]
         out.append(GoalCheck(f"40-trial wind table <= {bench['limit_s']:.0f} s wall ({bench['cores']} cores)",
                              f"{bench['wall_s']:.1f} s", ok,
                              "" if ok else f"over by {bench['wall_s'] - bench['limit_s']:.1f} s"))
+    return out
+
+
+def _pooled_goal(goal: str, cases: list[CaseRows], share: float, cone_max: float | None) -> GoalCheck:
+    """One goal over several cases pooled: >= ``share`` docked, no collision, and (if given) every trial's peak
+    cone violation <= ``cone_max``."""
+    trials = sum(c.trials for c in cases)
+    docked = sum(c.docked for c in cases)
+    coll = int(sum(sum(c.values("collisions")) for c in cases))
+    cone = max((_max(c.values("peak_cone_violation_deg")) or 0.0 for c in cases), default=0.0)
+    ok = trials > 0 and docked >= share * trials and coll == 0 and (cone_max is None or cone <= cone_max)
+    measured = f"{docked}/{trials} docked, {coll} collisions" + ("" if cone_max is None else f", max {_f(cone)} deg")
+    return GoalCheck(goal, measured, ok)
+
+
+def _robust_goals(results: dict[str, CampaignResults]) -> list[GoalCheck]:
+    """Issue 13's mismatch goal and issue 14's realistic ones."""
+    out: list[GoalCheck] = []
+    mm = results.get("mismatch")
+    if mm is not None:
+        for which, pick in (("new planner", lambda c: c.label.endswith(", new planner")),
+                            ("old planner", lambda c: not c.label.endswith(", new planner"))):
+            cases = [c for c in mm.cases if pick(c)]
+            if cases:
+                out.append(_pooled_goal(f"mismatch, {which}: >= 95 % docked, 0 collisions, peak cone violation "
+                                        "<= 2 deg", cases, 0.95, 2.0))
+    re_ = results.get("realistic")
+    if re_ is not None:
+        moderate = [c for c in re_.cases if "moderate, wash on" in c.label]
+        if moderate:
+            out.append(_pooled_goal("realistic, moderate, wash on: >= 95 % docked, 0 collisions, peak cone violation "
+                                    "<= 2 deg", moderate, 0.95, 2.0))
+        precision = [c for c in re_.cases if c.label.startswith("precision")]
+        if precision:
+            out.append(_pooled_goal("realistic precision (eps 0.05): >= 90 % docked", precision, 0.90, None))
     return out
 
 
@@ -389,6 +434,63 @@ prediction": the straight-line prediction of the plain CV state, which crosses t
 target's disturbance is mean-reverting (`[sitl.target_hold]`: its deviation from the nominal motion relaxes back
 instead of random-walking), the circling case docks in 4.59 / 4.86 s (mean / max) on the same seeds where it took
 5.88 / 11.61 s with the unbounded random walk, whose two long trials had begun with the docking corridor blocked.
+**A plant and a world the model does not know** (issues 13 and 14). Campaign cases can change the simulated
+vehicle without telling the companion (`sitl_overrides`, merged over `overrides` for the SITL only), and the
+emulated attitude loop can be detuned on the plant side (`sitl.attitude.time_scale`: every pole of the cascade
+divided by it). On the paper's world the planner as it was already holds such a plant: the mismatch campaign
+(mass +-20 %, hover thrust +-15 %, attitude loop twice as slow, 40 ms more telemetry latency, 0.5 deg attitude
+noise, and all of it at once in the bad direction) docks 80/80 with no collision and 0.00 deg peak cone
+violation, dock time 4.50-5.25 s (the disturbance state w absorbs the thrust and mass errors: it is an
+acceleration, not a wind through drag). The realistic world is where it fails: turbulence, the wash, a flying
+target and sensor errors (campaign "realistic" before the switches below: moderate turbulence with the wash on,
+static target 9/10 with 25.8 / 79.2 deg mean / max peak cone violation, constant-velocity target 10/10 with
+43.0 / 105.2 deg and 9 collisions). Five switches, all off in `configs/paper.toml` and on in
+`configs/realistic.toml`; `configs/campaigns/realistic_ablation.toml` turns each off alone on the moderate,
+wash-on static and constant-velocity cases (numbers: static / constant-velocity, docked, peak cone violation
+mean / max; with all on: 10/10, 8.11 / 47.47 deg and 10/10, 1.00 / 5.60 deg; all off: 9/10, 25.75 / 79.16 and
+10/10, 43.04 / 105.19 with 9 collisions). No tolerance changed (eps_p, eps_v, the cone, the margins are the
+configured ones).
+
+4. **Chaser disturbance process noise 5.0 instead of Table I's 0.5** (`estimator.chaser_process_cov`, realistic
+   only). Moderate Dryden turbulence (sigma_u 3 m/s at 10 ft) plus gusts moves the disturbance acceleration far
+   faster than the paper's random walk; with Table I's value the filter's w lags each gust and the chaser is
+   pushed off the docking axis in the last decimetres (off: 10/10, 13.20 / 27.70 and 10/10, 16.02 / 42.41 deg).
+   20 was noisier and docked 9/10 in both cases (a probe, not in the campaign).
+5. **The final glide levels off inside the capture sphere** (`planner.capture_hold_fraction` = 0.45: at
+   0.45 eps_p, 9.5 cm, above the docking point instead of at it; a chaser below that height gets a reference that
+   climbs back the same way). The latch closes there once the relative velocity is under eps_v. Gliding onto the
+   docking point puts the chaser where a few centimetres of position error it cannot see subtend tens of degrees:
+   the two vehicles' own sensor biases (3 cm each, `[sitl.sensors]`; the companion's relative position is off by
+   3-9 cm per axis in these seeds) and a target bobbing in the wash (off: 10/10, 9.18 / 70.28 and 10/10,
+   6.16 / 17.84 deg). 0.6 left an adverse vertical bias outside the sphere (timeouts, 9/10 in both cases); 0.3 with
+   a creep through the sphere (`planner.approach_creep_mps`, kept as a switch) was no better (probes).
+6. **The target prediction's acceleration fades** (`estimator.target_accel_decay_s` = 0.3 s): a flying target's
+   acceleration is its own position hold fighting gusts and the wash, a transient; 0.5 a t^2 of the 0.5 s drift
+   fit over the 2.5 s horizon put the predicted docking point a metre or more away (median distance of a plan's
+   last knot from the docking point 1.5 m before, 0.5 m with it; off: 9/10, 7.09 / 26.39 and 10/10,
+   4.75 / 20.97 deg).
+7. **Delay-aware first knot** (`estimator.telemetry_latency_s` = 0.02 s, the realistic telemetry's latency, as
+   `dock-characterise` would identify it): the chaser's estimate is carried over the latency through the planner's
+   model under the commands in force, and the target's prediction starts that much later
+   (`offboard/estimation/latency.py`). At 20 ms it is within the noise of 10 seeds (off: 10/10, 6.47 / 27.39 and
+   10/10, 1.48 / 4.79 deg): kept for larger latencies, not claimed as a gain.
+8. **Wash-aware approach: a 1 s dwell at the standoff** (`mission.standoff_dwell_s` = 1.0; 0.6 m above the target,
+   inside the wash's potential core) so the target's own hold has absorbed the thrust loss before the final
+   descent (off: 9/10, 5.04 / 20.31 and 10/10, 8.98 / 37.77 deg).
+
+Together (campaign "realistic", same seeds as before them): moderate turbulence with the wash on, static
+10/10 (8.11 / 47.47 deg, 0 collisions; before 9/10, 25.75 / 79.16), constant-velocity 10/10 (1.00 / 5.60 deg,
+0 collisions; before 43.04 / 105.19, 9), circling 9/10 (17.62 / 67.18 deg, 0 collisions; before 10/10,
+29.79 / 99.24, 3); severe with the wash on 8/10 (13.36 / 65.08, 1 collision; before 9/10, 39.75 / 105.07, 6);
+precision (eps 0.05) 2/10 as before (11 collisions, before 18). With the wash off they cost: light 10/10 at
+0.95 / 7.63 deg (before 0.00 / 0.00), moderate and severe 9/10 each (before 10/10), and dock times are 1-3 s
+longer everywhere (the dwell, and the latch waiting for the relative velocity inside the sphere). The goals
+(>= 95 % docked, no collision, <= 2 deg at moderate; >= 90 % in the precision case) are not met: what is left is
+the last decimetres, where the companion's relative position is off by the two vehicles' independent sensor
+biases (3-9 cm per axis) and gusts move the chaser several centimetres within a replan, against a cone only
+5.5 cm wide at the hold height. On the paper's world the same switches are slower and no safer (mismatch
+campaign, "new planner" rows: 80/80, 0.00 deg, dock time 6.19-7.47 s against 4.50-5.25 s), so they stay off
+there and the paper's tables are unchanged.
 """
 
 

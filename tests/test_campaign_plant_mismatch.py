@@ -68,8 +68,12 @@ def test_sitl_override_inconsistent_with_gravity_is_refused(tmp_path):
 
 def test_shipped_mismatch_campaign_loads_with_plant_only_cases():
     camp = load_campaign(CONFIGS / "campaigns" / "mismatch.toml")
-    assert camp.spec.trials == 10 and len(camp.spec.cases) == 8
-    assert all(case.sitl_overrides and not case.overrides for case in camp.spec.cases)
+    assert camp.spec.trials == 10 and len(camp.spec.cases) == 16
+    assert all(case.sitl_overrides for case in camp.spec.cases)
+    old, new = camp.spec.cases[:8], camp.spec.cases[8:]
+    assert not any(case.overrides for case in old)                        # the planner as configured ...
+    assert [c.sitl_overrides for c in old] == [c.sitl_overrides for c in new]   # ... beside the new one
+    assert all(c.overrides["planner"]["capture_hold_fraction"] > 0 for c in new)
 
 
 def _pitch_rise_time(time_scale: float) -> float:

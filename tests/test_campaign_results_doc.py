@@ -49,3 +49,28 @@ def test_goal_checks_follow_the_trials(tmp_path):
     goals = {g.goal: g for g in check_goals({"scenarios": load_results(runs, entry)}, None)}
     slow = goals["static target: dock time <= 6.5 s (every trial)"]
     assert not slow.met and slow.note == "over by 0.75 s"
+
+
+def _row(seed: int, docked: bool, cone: float = 0.0, collisions: int = 0) -> dict:
+    return {"seed": seed, "docked": docked, "outcome": "docked" if docked else "timeout", "collisions": collisions,
+            "peak_cone_violation_deg": cone, "dock_time_s": 5.0 if docked else None}
+
+
+def test_mismatch_goal_pools_the_new_planner_cases_and_fails_on_one_cone_crossing():
+    from experiments.results_doc import CampaignResults, CaseRows
+
+    entry = next(e for e in CAMPAIGNS if e.key == "mismatch")
+
+    def results(cone_of_last: float) -> dict:
+        old = CaseRows("mass +20 %", {}, tuple(_row(s, s != 1, cone=30.0) for s in range(1, 11)))
+        new = CaseRows("mass +20 %, new planner", {},
+                       tuple(_row(s, True, cone=cone_of_last if s == 10 else 0.0) for s in range(1, 11)))
+        return {"mismatch": CampaignResults(entry, (old, new), "now")}
+
+    goals = {g.goal: g for g in check_goals(results(1.5), None)}
+    new_goal = goals["mismatch, new planner: >= 95 % docked, 0 collisions, peak cone violation <= 2 deg"]
+    old_goal = goals["mismatch, old planner: >= 95 % docked, 0 collisions, peak cone violation <= 2 deg"]
+    assert new_goal.met and new_goal.measured == "10/10 docked, 0 collisions, max 1.50 deg"
+    assert not old_goal.met and old_goal.measured.startswith("9/10 docked")
+    goals = {g.goal: g for g in check_goals(results(2.5), None)}
+    assert not goals["mismatch, new planner: >= 95 % docked, 0 collisions, peak cone violation <= 2 deg"].met
