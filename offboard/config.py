@@ -87,6 +87,10 @@ class PlannerConfig(_Strict):
     ratio_grow: float = Field(default=0.7)  # above this the radius grows
     convergence_tol: float = Field(default=1.0e-3, gt=0)  # predicted reduction / |cost| that ends the SCP
     brake_gain: float = Field(default=1.5, gt=0)  # brake-and-hover velocity gain, 1/s
+    # The warm start's "do nothing" candidate holds the attitude and thrust that cancel the estimated disturbance w
+    # instead of level hover at g (planner.py ``_initial_guess``): under a 1 m/s^2 gust level hover rolls out to a
+    # drift of metres over the horizon, and 4 trust-region steps do not bring the plan's tail back from there.
+    warm_start_against_disturbance: bool = False
     # Deviations of the cost from the paper, switchable for the ablation campaign (docs/results.md "Deviations"):
     input_cost_about_hover: bool = True  # R on u - (0, 0, g), not on u (which would pull the thrust below hover)
     velocity_cost_relative: bool = True  # the velocity cost tracks the target's velocity, not zero
@@ -114,6 +118,9 @@ class EstimatorConfig(_Strict):
     # estimate is carried forward by it through the planner's model under the commands in force, and the target's
     # prediction starts this much later (estimation/latency.py). 0 = off (plan from the reported state)
     telemetry_latency_s: float = Field(default=0.0, ge=0, le=0.5)
+    # time constant of the online thrust-scale (hover-thrust) estimate, s; 0 = off: thrust commands mapped with
+    # the config's max_thrust_per_mass as they are (estimation/hover_thrust.py)
+    hover_thrust_tau_s: float = Field(default=0.0, ge=0)
 
 
 class LinkConfig(_Strict):

@@ -105,3 +105,14 @@ def test_attitude_time_scale_below_one_is_refused():
 
     with pytest.raises(SitlConfigError, match=r"sitl\.attitude\.time_scale"):
         load_sitl_config(PAPER, {"sitl": {"attitude": {"time_scale": 0.5}}})
+
+
+def test_companion_learns_the_heavier_plants_thrust_scale_online():
+    over = {"estimator": {"hover_thrust_tau_s": 1.0}}
+    trial = LockstepTrial(PAPER, 1, None, overrides=over, sitl_overrides=HEAVY)   # makes 1/1.2 of what is asked
+    result = trial.run(duration_s=4.0)
+    assert result.offboard_start_s is not None
+    assert trial.companion.thrust_scale.scale == pytest.approx(1.0 / 1.2, rel=0.05)
+    plain = LockstepTrial(PAPER, 1, None, sitl_overrides=HEAVY)
+    plain.run(duration_s=1.0)
+    assert plain.companion.thrust_scale is None                           # off unless configured

@@ -33,7 +33,8 @@ def test_fading_acceleration_bounds_the_predicted_velocity_change_by_a_tau():
     assert v_fade[-1, 2] - v_fade[0, 2] == pytest.approx(0.3 * (1 - np.exp(-n * dt / 0.3)), abs=0.02)
     # the same start, and over the horizon a tenth of the held parabola's excursion
     np.testing.assert_allclose(p_fade[0], p_held[0], atol=1e-9)
-    assert (p_fade[-1, 2] - p_fade[0, 2] - 2.5 * v_fade[0, 2]) < 0.25 * (p_held[-1, 2] - p_held[0, 2] - 2.5 * v_held[0, 2])
+    excursion = lambda p, v: p[-1, 2] - p[0, 2] - n * dt * v[0, 2]  # noqa: E731 - beyond the straight line
+    assert excursion(p_fade, v_fade) < 0.25 * excursion(p_held, v_held)
     np.testing.assert_allclose(np.diff(p_fade[:, 2]) / dt, 0.5 * (v_fade[1:, 2] + v_fade[:-1, 2]), atol=0.01)
 
 
@@ -59,3 +60,29 @@ def test_latency_advance_moves_the_state_along_its_velocity_and_the_commanded_ti
 def test_latency_advance_of_zero_is_the_state_itself():
     x = np.arange(12.0)
     np.testing.assert_array_equal(advance_state(_model(), x, lambda t: (0.0, 0.0, 9.81), 0.0, 0.0), x)
+
+
+def test_thrust_scale_converges_to_the_vehicles_and_clears_the_disturbance():
+    from offboard.estimation.hover_thrust import ThrustScaleEstimator
+
+    k_true, g = 0.72, 9.81        # heavier and weaker than configured: 0.72 x the asked-for acceleration
+    est = ThrustScaleEstimator(1.5)
+    d = np.array([0.0, 0.0, 1.0])
+    dt = 0.02
+    for _ in range(int(10.0 / dt)):   # hovering: asks for a_T = g from a vehicle that makes k / s of it
+        w = (k_true / est.scale - 1.0) * g * d   # what the filter's disturbance settles to
+        est.update(dt, w, d, g)
+    assert est.scale == pytest.approx(k_true, rel=0.01)
+    assert abs((k_true / est.scale - 1.0) * g) < 0.1        # the residual disturbance is (almost) gone
+
+
+def test_thrust_scale_ignores_disturbance_across_the_thrust_axis_and_stays_in_its_band():
+    from offboard.estimation.hover_thrust import ThrustScaleEstimator
+
+    est = ThrustScaleEstimator(1.0)
+    for _ in range(500):
+        est.update(0.02, np.array([3.0, -2.0, 0.0]), np.array([0.0, 0.0, 1.0]), 9.81)   # a side gust
+    assert est.scale == 1.0
+    for _ in range(5000):
+        est.update(0.02, np.array([0.0, 0.0, -9.0]), np.array([0.0, 0.0, 1.0]), 9.81)
+    assert est.scale == pytest.approx(est.min_scale)

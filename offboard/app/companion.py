@@ -19,6 +19,7 @@ import numpy as np
 
 from offboard.config import OffboardConfig
 from offboard.estimation.chaser_filter import ChaserFilter
+from offboard.estimation.hover_thrust import ThrustScaleEstimator
 from offboard.estimation.latency import advance_state
 from offboard.estimation.target_filter import TargetFilter
 from offboard.estimation.thrust_lag import ThrustLag
@@ -122,6 +123,8 @@ class ChaserCompanion:
         self._last_position_t: float | None = None
         self._attitude: Attitude | None = None
         self.thrust_lag = ThrustLag(cfg.planner.tau_t, cfg.world.gravity)  # modelled collective thrust
+        tau_h = cfg.estimator.hover_thrust_tau_s
+        self.thrust_scale = ThrustScaleEstimator(tau_h) if tau_h > 0 else None   # online hover-thrust estimate
         self._captured = False
         self.vehicle_time_s: float | None = None
         # From the ground to the start pose on a real PX4; skipped (no frame sent) on a vehicle already airborne.
@@ -169,6 +172,8 @@ class ChaserCompanion:
         self.chaser_filter.reset()
         self.target_filter.reset()
         self.thrust_lag.reset()
+        if self.thrust_scale is not None:
+            self.thrust_scale.reset()
         self._last_position_t = None
         self.plan = None
 
@@ -205,8 +210,14 @@ class ChaserCompanion:
         self.vehicle_time_s = t
         self.vehicle_clock.time_s = t
         self.thrust_lag.advance(dt)
-        self.chaser_filter.predict(dt, self._world_accel())
+        accel = self._world_accel()
+        self.chaser_filter.predict(dt, accel)
         self.chaser_filter.update(sample.position_enu, sample.velocity_enu)
+        if self.thrust_scale is not None and self.plan is not None and self.stats.counters.setpoints_sent > 0:
+            # only while our own thrust commands fly the vehicle (not in the autopilot's Hold before OFFBOARD)
+            a_T = self.thrust_lag.a_T
+            d = (accel + np.array([0.0, 0.0, self.cfg.world.gravity])) / a_T
+            self.thrust_scale.update(dt, self.chaser_filter.disturbance, d, a_T)
 
     def _act(self, t: float, rx_wall: float) -> None:
         target_state = self.target_feed.poll(t)
@@ -334,6 +345,7 @@ class ChaserCompanion:
             roll=roll,
             pitch=pitch,
             a_T=self.thrust_lag.a_T,
+            thrust_scale=1.0 if self.thrust_scale is None else self.thrust_scale.scale,
             target_p=target_p,
             target_v=target_v,
             u0=plan.inputs[0],
@@ -358,7 +370,9 @@ class ChaserCompanion:
         assert self.plan is not None
         roll_cmd, pitch_cmd, a_cmd = self.plan.command_at(t)
         q = attitude_from_tilt(roll_cmd, pitch_cmd, self.yaw)
-        thrust = self.thrust_map.to_normalised(a_cmd)
+        # the vehicle makes thrust_scale x what the config says per unit: ask for a_cmd / scale of it
+        scale = 1.0 if self.thrust_scale is None else self.thrust_scale.scale
+        thrust = self.thrust_map.to_normalised(a_cmd / scale)
         try:
             self.link.send_attitude_target(q, thrust, int(round(t * 1000)))
         except ValueError as exc:

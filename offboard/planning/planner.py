@@ -272,6 +272,10 @@ class Planner:
         iteration with 4 iterations per replan, then stays in that basin for many replans.
         """
         hover = self._hover
+        if self.cfg.planner.warm_start_against_disturbance:
+            still = np.array(x0, dtype=float)
+            still[VS] = 0.0   # no braking term: the command that holds a vehicle at rest against w
+            hover = np.tile(self.brake_command(still), (self.N, 1))
         shifted = self._shifted_last(t0)
         if shifted is None:
             return hover
