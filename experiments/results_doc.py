@@ -437,60 +437,80 @@ instead of random-walking), the circling case docks in 4.59 / 4.86 s (mean / max
 **A plant and a world the model does not know** (issues 13 and 14). Campaign cases can change the simulated
 vehicle without telling the companion (`sitl_overrides`, merged over `overrides` for the SITL only), and the
 emulated attitude loop can be detuned on the plant side (`sitl.attitude.time_scale`: every pole of the cascade
-divided by it). On the paper's world the planner as it was already holds such a plant: the mismatch campaign
-(mass +-20 %, hover thrust +-15 %, attitude loop twice as slow, 40 ms more telemetry latency, 0.5 deg attitude
-noise, and all of it at once in the bad direction) docks 80/80 with no collision and 0.00 deg peak cone
-violation, dock time 4.50-5.25 s (the disturbance state w absorbs the thrust and mass errors: it is an
-acceleration, not a wind through drag). The realistic world is where it fails: turbulence, the wash, a flying
-target and sensor errors (campaign "realistic" before the switches below: moderate turbulence with the wash on,
-static target 9/10 with 25.8 / 79.2 deg mean / max peak cone violation, constant-velocity target 10/10 with
-43.0 / 105.2 deg and 9 collisions). Five switches, all off in `configs/paper.toml` and on in
+divided by it). On the paper's world the planner as it was already holds such a plant: the mismatch campaign (mass
++-20 %, hover thrust +-15 %, attitude loop twice as slow, 40 ms more telemetry latency, 0.5 deg attitude noise,
+and all of it at once in the bad direction) docks 80/80 with no collision and 0.00 deg peak cone violation, dock
+time 4.50-5.25 s (the disturbance state w absorbs the thrust and mass errors: it is an acceleration, not a wind
+through drag). The realistic world is where it fails: turbulence, the wash, a flying target and sensor errors
+(campaign "realistic" before the switches below: moderate turbulence with the wash on, static target 9/10 with
+25.75 / 79.16 deg mean / max peak cone violation, constant-velocity target 10/10 with 43.04 / 105.19 deg and 9
+collisions; 37 collisions in its 90 trials). Six switches, all off in `configs/paper.toml` and on in
 `configs/realistic.toml`; `configs/campaigns/realistic_ablation.toml` turns each off alone on the moderate,
-wash-on static and constant-velocity cases (numbers: static / constant-velocity, docked, peak cone violation
-mean / max; with all on: 10/10, 8.11 / 47.47 deg and 10/10, 1.00 / 5.60 deg; all off: 9/10, 25.75 / 79.16 and
-10/10, 43.04 / 105.19 with 9 collisions). No tolerance changed (eps_p, eps_v, the cone, the margins are the
+wash-on static and constant-velocity cases (below: docked, peak cone violation mean / max, static then
+constant-velocity; all on: 10/10, 4.62 / 29.87 deg and 10/10, 1.35 / 9.79 deg; all off: 9/10, 25.75 / 79.16 deg
+and 10/10, 43.04 / 105.19 deg, 9 collisions). No tolerance changed (eps_p, eps_v, the cone and the margins are the
 configured ones).
 
 4. **Chaser disturbance process noise 5.0 instead of Table I's 0.5** (`estimator.chaser_process_cov`, realistic
    only). Moderate Dryden turbulence (sigma_u 3 m/s at 10 ft) plus gusts moves the disturbance acceleration far
    faster than the paper's random walk; with Table I's value the filter's w lags each gust and the chaser is
-   pushed off the docking axis in the last decimetres (off: 10/10, 13.20 / 27.70 and 10/10, 16.02 / 42.41 deg).
+   pushed off the docking axis in the last decimetres (off: 10/10, 6.77 / 34.31 deg and 10/10, 12.13 / 59.30 deg).
    20 was noisier and docked 9/10 in both cases (a probe, not in the campaign).
-5. **The final glide levels off inside the capture sphere** (`planner.capture_hold_fraction` = 0.45: at
-   0.45 eps_p, 9.5 cm, above the docking point instead of at it; a chaser below that height gets a reference that
+5. **The final glide levels off inside the capture sphere** (`planner.capture_hold_fraction` = 0.45: at 0.45
+   eps_p, 9.5 cm, above the docking point instead of at it; a chaser below that height gets a reference that
    climbs back the same way). The latch closes there once the relative velocity is under eps_v. Gliding onto the
    docking point puts the chaser where a few centimetres of position error it cannot see subtend tens of degrees:
    the two vehicles' own sensor biases (3 cm each, `[sitl.sensors]`; the companion's relative position is off by
-   3-9 cm per axis in these seeds) and a target bobbing in the wash (off: 10/10, 9.18 / 70.28 and 10/10,
-   6.16 / 17.84 deg). 0.6 left an adverse vertical bias outside the sphere (timeouts, 9/10 in both cases); 0.3 with
-   a creep through the sphere (`planner.approach_creep_mps`, kept as a switch) was no better (probes).
+   3-9 cm per axis in these seeds) and a target bobbing in the wash (off: 10/10, 2.77 / 13.47 deg and 10/10, 11.96
+   / 46.88 deg: mixed, it keeps the constant-velocity target's approach in the cone and costs the static one a
+   little; before the thrust-scale estimate (9) it helped both, and it is what keeps the chaser off a target that
+   bobs up into it). 0.6 left an adverse vertical bias outside the sphere (timeouts, 9/10 in both cases); 0.3 with
+   a creep through the sphere (`planner.approach_creep_mps`, kept as a switch, off) was no better (probes).
 6. **The target prediction's acceleration fades** (`estimator.target_accel_decay_s` = 0.3 s): a flying target's
    acceleration is its own position hold fighting gusts and the wash, a transient; 0.5 a t^2 of the 0.5 s drift
    fit over the 2.5 s horizon put the predicted docking point a metre or more away (median distance of a plan's
-   last knot from the docking point 1.5 m before, 0.5 m with it; off: 9/10, 7.09 / 26.39 and 10/10,
-   4.75 / 20.97 deg).
+   last knot from the docking point 1.5 m before, 0.5 m with it; off: 10/10, 10.76 / 54.34 deg and 9/10, 6.42 /
+   32.56 deg).
 7. **Delay-aware first knot** (`estimator.telemetry_latency_s` = 0.02 s, the realistic telemetry's latency, as
    `dock-characterise` would identify it): the chaser's estimate is carried over the latency through the planner's
    model under the commands in force, and the target's prediction starts that much later
-   (`offboard/estimation/latency.py`). At 20 ms it is within the noise of 10 seeds (off: 10/10, 6.47 / 27.39 and
-   10/10, 1.48 / 4.79 deg): kept for larger latencies, not claimed as a gain.
+   (`offboard/estimation/latency.py`; off: 9/10, 4.76 / 27.62 deg and 10/10, 0.75 / 4.45 deg). At 20 ms this is
+   within the spread of 10 seeds: kept for larger latencies, not claimed as a gain.
 8. **Wash-aware approach: a 1 s dwell at the standoff** (`mission.standoff_dwell_s` = 1.0; 0.6 m above the target,
    inside the wash's potential core) so the target's own hold has absorbed the thrust loss before the final
-   descent (off: 9/10, 5.04 / 20.31 and 10/10, 8.98 / 37.77 deg).
+   descent (off: 9/10, 5.37 / 25.51 deg and 10/10, 9.23 / 54.44 deg).
+9. **Online thrust-scale (hover-thrust) estimate** (`estimator.hover_thrust_tau_s` = 1.5 s, like PX4's
+   MPC_USE_HTE; `offboard/estimation/hover_thrust.py`): the slow part of w along the thrust axis is taken as a
+   thrust-scale error and the thrust commands are divided by the scale, so a heavier or weaker vehicle than
+   configured gets the thrust limits and tilt gains the planner plans with (w alone is right at hover but leaves
+   the planner's thrust limit at k x planner.thrust_max: at k = 0.72 barely above hover). Off: 10/10, 8.11 / 47.48
+   deg and 10/10, 1.00 / 5.60 deg; with it the realistic campaign has no collision (without it 12: 1 in severe
+   turbulence, 11 in the precision case), and on the combined mismatch in the realistic world
+   (`configs/campaigns/mismatch_realistic.toml`) it is what keeps the heavy, weak chaser off the target.
 
-Together (campaign "realistic", same seeds as before them): moderate turbulence with the wash on, static
-10/10 (8.11 / 47.47 deg, 0 collisions; before 9/10, 25.75 / 79.16), constant-velocity 10/10 (1.00 / 5.60 deg,
-0 collisions; before 43.04 / 105.19, 9), circling 9/10 (17.62 / 67.18 deg, 0 collisions; before 10/10,
-29.79 / 99.24, 3); severe with the wash on 8/10 (13.36 / 65.08, 1 collision; before 9/10, 39.75 / 105.07, 6);
-precision (eps 0.05) 2/10 as before (11 collisions, before 18). With the wash off they cost: light 10/10 at
-0.95 / 7.63 deg (before 0.00 / 0.00), moderate and severe 9/10 each (before 10/10), and dock times are 1-3 s
-longer everywhere (the dwell, and the latch waiting for the relative velocity inside the sphere). The goals
-(>= 95 % docked, no collision, <= 2 deg at moderate; >= 90 % in the precision case) are not met: what is left is
-the last decimetres, where the companion's relative position is off by the two vehicles' independent sensor
-biases (3-9 cm per axis) and gusts move the chaser several centimetres within a replan, against a cone only
-5.5 cm wide at the hold height. On the paper's world the same switches are slower and no safer (mismatch
-campaign, "new planner" rows: 80/80, 0.00 deg, dock time 6.19-7.47 s against 4.50-5.25 s), so they stay off
-there and the paper's tables are unchanged.
+One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
+candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
+(static) but 10/10, 8.42 / 50.44 deg (constant velocity) in a probe on the same seeds: no net gain.
+
+Together (campaign "realistic", the same seeds as before them): 0 collisions in all 90 trials (before 37);
+moderate turbulence with the wash on: static 10/10, 4.62 / 29.87 deg (before 9/10, 25.75 / 79.16), constant
+velocity 10/10, 1.35 / 9.79 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 9/10, 18.86 / 79.16 deg
+(before 10/10, 29.79 / 99.24, 3 collisions); severe with the wash on 9/10, 12.85 / 44.02 deg (before 9/10, 39.75 /
+105.07, 6 collisions); light 10/10, 3.48 / 26.97 (before 9.82 / 64.97); precision (eps 0.05) 3/10 with no
+collision (before 2/10, 18 collisions). With the wash off: light 10/10 at 0.00 deg as before, moderate 9/10, 3.36
+/ 20.01 (before 10/10, 6.24 / 16.72), severe 8/10, 5.81 / 29.26 (before 10/10, 17.03 / 73.15, 1 collision). Dock
+times are 1-3 s longer everywhere (the dwell, and the latch waiting inside the sphere for the relative velocity).
+The goals (>= 95 % docked, no collision, <= 2 deg at moderate; >= 90 % in the precision case) are not met: what is
+left is the last decimetres, where the companion's relative position is off by the two vehicles' independent
+sensor biases (3-9 cm per axis) and gusts move the chaser several centimetres within a replan, against a cone 11
+cm wide at the hold height; at eps_p = 0.05 m the bias alone is larger than the capture sphere, which no planner
+change fixes without a relative sensor. The combined mismatch in the realistic world (heavier, weaker, attitude
+loop twice as slow, 60 ms latency of which the companion knows 20, attitude noise): static 0/10 (timeouts, 0
+collisions; the chaser does not settle within eps_v with a loop twice as slow as its model), constant velocity
+9/10, 5.21 / 21.38 deg, 0 collisions, against 3/10 with 269 and 4/10 with 34 collision episodes for the planner
+before the switches. On the paper's world the switches are slower and no safer (mismatch campaign, "new planner"
+rows: 80/80, 0.00 deg, 0 collisions, dock time 5.83-7.46 s against 4.50-5.25 s), so they stay off there and the
+paper's tables are unchanged.
 """
 
 
