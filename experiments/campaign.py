@@ -14,6 +14,10 @@ paper's numbers for the same case (for the side-by-side table)::
     overrides = { wind = { sigma = 0.1 } }
     paper = { dock_time_s = 5.68, peak_cone_violation_deg = 0.0, energy = 1.24 }
 
+``overrides`` change the world both sides believe in. ``sitl_overrides`` (merged on top of them, for the
+simulator only) change the plant without telling the companion: a heavier vehicle, weaker motors, a slower
+attitude loop, telemetry latency (the mismatch campaign, issue 13). The companion's config never sees them.
+
 A trial is a pure function of (config, overrides, seed): the executor only decides where it runs, so a process
 pool and a Dask cluster give identical results (tests/test_campaign.py checks it on a LocalCluster). On a real
 cluster (``--scheduler tcp://host:8786``) every worker needs this repository installed at the same path and the
@@ -32,7 +36,7 @@ import sys
 import time
 import tomllib
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +55,8 @@ class CaseSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     label: str = Field(min_length=1)
     overrides: dict[str, Any] = Field(default_factory=dict)
+    # the simulated plant only, merged over ``overrides``: what the companion does not know about its vehicle
+    sitl_overrides: dict[str, Any] = Field(default_factory=dict)
     paper: dict[str, float | str] = Field(default_factory=dict)
     sweep_value: float | None = None  # the swept parameter's value, for sweep figures (e.g. cone half-angle)
 
@@ -94,20 +100,27 @@ def load_campaign(path: str | Path) -> Campaign:
     if not camp.config_path.exists():
         raise CampaignError(f"{path}: campaign.config: {camp.config_path} does not exist")
     # Every case's overrides must give a valid config: fail before any trial runs, naming the case.
+    from experiments.lockstep import plant_overrides
     from offboard.config import ConfigError, load_offboard_config
     from sitl.config import SitlConfigError, load_sitl_config
 
     for i, case in enumerate(spec.cases):
         try:
             load_offboard_config(camp.config_path, case.overrides)
-            load_sitl_config(camp.config_path, case.overrides)
+            load_sitl_config(camp.config_path, plant_overrides(case.overrides, case.sitl_overrides))
         except (ConfigError, SitlConfigError) as exc:
-            raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): {exc}") from None
-        kinds = autopilots(camp.config_path, case.overrides)
+            which = "sitl_overrides: " if case.sitl_overrides and isinstance(exc, SitlConfigError) else ""
+            raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): {which}{exc}") from None
+        kinds = autopilots(camp.config_path, plant_overrides(case.overrides, case.sitl_overrides))
         if len(kinds) > 1:
             raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): vehicles.*.autopilot: a trial flies "
                                 f"every vehicle on one kind of flight controller, got {sorted(kinds)}")
+        if kinds == {"px4"} and case.sitl_overrides:
+            # the PX4 stack's processes read one config file; a plant apart from the companion's needs two
+            raise CampaignError(f"{path}: campaign.cases.{i} ({case.label}): sitl_overrides: not supported for "
+                                "cases on PX4 (the multi-process stack reads one config)")
     return camp
+
 
 
 @dataclass(frozen=True)
@@ -118,6 +131,7 @@ class TrialSpec:
     overrides: dict[str, Any]
     seed: int
     run_dir: str | None
+    sitl_overrides: dict[str, Any] = field(default_factory=dict)   # plant only (CaseSpec.sitl_overrides)
 
 
 def autopilots(config: str | Path, overrides: dict[str, Any]) -> set[str]:
@@ -155,8 +169,9 @@ def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
     else:
         from experiments.lockstep import LockstepTrial
 
-        write_run_config(run_dir, Path(spec.config), spec.overrides, spec.seed)
-        trial = LockstepTrial(Path(spec.config), spec.seed, run_dir, overrides=spec.overrides)
+        write_run_config(run_dir, Path(spec.config), spec.overrides, spec.seed, sitl_overrides=spec.sitl_overrides)
+        trial = LockstepTrial(Path(spec.config), spec.seed, run_dir, overrides=spec.overrides,
+                              sitl_overrides=spec.sitl_overrides)
         result = trial.run()
         cfg = trial.cfg
         sim_time, wall_time, rtf = result.sim_time_s, result.wall_time_s, result.real_time_factor
@@ -190,7 +205,8 @@ def trial_specs(camp: Campaign, out_dir: Path, trials: int | None = None) -> lis
         for k in range(n):
             seed = camp.spec.first_seed + k
             run_dir = out_dir / "runs" / f"{i:02d}-{_slug(case.label)}" / f"seed-{seed}"
-            specs.append(TrialSpec(i, case.label, str(camp.config_path), case.overrides, seed, str(run_dir)))
+            specs.append(TrialSpec(i, case.label, str(camp.config_path), case.overrides, seed, str(run_dir),
+                                   dict(case.sitl_overrides)))
     return specs
 
 

@@ -19,6 +19,8 @@ import numpy as np
 
 from offboard.config import OffboardConfig
 from offboard.estimation.chaser_filter import ChaserFilter
+from offboard.estimation.hover_thrust import ThrustScaleEstimator
+from offboard.estimation.latency import advance_state
 from offboard.estimation.target_filter import TargetFilter
 from offboard.estimation.thrust_lag import ThrustLag
 from offboard.link.frames import ThrustMap, attitude_from_tilt, thrust_accel_world, tilt_from_attitude
@@ -121,6 +123,8 @@ class ChaserCompanion:
         self._last_position_t: float | None = None
         self._attitude: Attitude | None = None
         self.thrust_lag = ThrustLag(cfg.planner.tau_t, cfg.world.gravity)  # modelled collective thrust
+        tau_h = cfg.estimator.hover_thrust_tau_s
+        self.thrust_scale = ThrustScaleEstimator(tau_h) if tau_h > 0 else None   # online hover-thrust estimate
         self._captured = False
         self.vehicle_time_s: float | None = None
         # From the ground to the start pose on a real PX4; skipped (no frame sent) on a vehicle already airborne.
@@ -168,6 +172,8 @@ class ChaserCompanion:
         self.chaser_filter.reset()
         self.target_filter.reset()
         self.thrust_lag.reset()
+        if self.thrust_scale is not None:
+            self.thrust_scale.reset()
         self._last_position_t = None
         self.plan = None
 
@@ -204,8 +210,14 @@ class ChaserCompanion:
         self.vehicle_time_s = t
         self.vehicle_clock.time_s = t
         self.thrust_lag.advance(dt)
-        self.chaser_filter.predict(dt, self._world_accel())
+        accel = self._world_accel()
+        self.chaser_filter.predict(dt, accel)
         self.chaser_filter.update(sample.position_enu, sample.velocity_enu)
+        if self.thrust_scale is not None and self.plan is not None and self.stats.counters.setpoints_sent > 0:
+            # only while our own thrust commands fly the vehicle (not in the autopilot's Hold before OFFBOARD)
+            a_T = self.thrust_lag.a_T
+            d = (accel + np.array([0.0, 0.0, self.cfg.world.gravity])) / a_T
+            self.thrust_scale.update(dt, self.chaser_filter.disturbance, d, a_T)
 
     def _act(self, t: float, rx_wall: float) -> None:
         target_state = self.target_feed.poll(t)
@@ -281,7 +293,9 @@ class ChaserCompanion:
             p, _ = self.target_filter.state()
             positions = np.repeat(p[None, :], n + 1, axis=0)
             return TargetPrediction(t, dt, positions, np.zeros_like(positions))
-        positions, velocities = self.target_filter.predict_trajectory(t, dt, n)
+        # the target's samples are as old as the chaser's (same telemetry): its prediction starts at the present
+        lag = self.cfg.estimator.telemetry_latency_s
+        positions, velocities = self.target_filter.predict_trajectory(t + lag, dt, n)
         return TargetPrediction(t, dt, positions, velocities)
 
     def _replan(self, t: float, phase: MissionPhase) -> None:
@@ -294,6 +308,7 @@ class ChaserCompanion:
             a_T=self.thrust_lag.a_T,
             w=self.chaser_filter.disturbance,
         )
+        estimate = self._delay_compensated(t, estimate)
         start = time.perf_counter()
         try:
             plan = self.planner.plan(estimate, self._target_prediction(t, phase), _PLANNER_PHASE[phase])
@@ -331,17 +346,34 @@ class ChaserCompanion:
             roll=roll,
             pitch=pitch,
             a_T=self.thrust_lag.a_T,
+            thrust_scale=1.0 if self.thrust_scale is None else self.thrust_scale.scale,
             target_p=target_p,
             target_v=target_v,
             u0=plan.inputs[0],
             states_p=plan.states[:, :3],
         )
 
+    def _delay_compensated(self, t: float, estimate: ChaserEstimate) -> ChaserEstimate:
+        """The estimate carried over the telemetry latency (``estimator.telemetry_latency_s``) under the current
+        plan's commands; unchanged when that is 0, before the first plan, or if the estimate is not finite (the
+        planner refuses it)."""
+        lag = self.cfg.estimator.telemetry_latency_s
+        if lag <= 0.0 or self.plan is None:
+            return estimate
+        try:
+            x = estimate.as_state()
+        except PlannerInputError:
+            return estimate
+        x = advance_state(self.planner.model, x, self.plan.command_at, t - lag, lag)
+        return ChaserEstimate(p=x[0:3], v=x[3:6], roll=float(x[6]), pitch=float(x[7]), a_T=float(x[8]), w=x[9:12])
+
     def _send_setpoint(self, t: float, rx_wall: float) -> None:
         assert self.plan is not None
         roll_cmd, pitch_cmd, a_cmd = self.plan.command_at(t)
         q = attitude_from_tilt(roll_cmd, pitch_cmd, self.yaw)
-        thrust = self.thrust_map.to_normalised(a_cmd)
+        # the vehicle makes thrust_scale x what the config says per unit: ask for a_cmd / scale of it
+        scale = 1.0 if self.thrust_scale is None else self.thrust_scale.scale
+        thrust = self.thrust_map.to_normalised(a_cmd / scale)
         try:
             self.link.send_attitude_target(q, thrust, int(round(t * 1000)))
         except ValueError as exc:
