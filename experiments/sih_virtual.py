@@ -46,6 +46,7 @@ PAPER = REPO / "configs" / "paper.toml"
 SIH_MODEL = "sihsim_quadx"
 PX4_OFFBOARD = "udpin:127.0.0.1:14540"
 PX4_GCS = "udpin:127.0.0.1:14550"
+SIH_PREFLIGHT = {"preflight_position_tolerance_m": 0.5, "preflight_speed_tolerance_mps": 0.35}
 
 
 @dataclass
@@ -86,9 +87,10 @@ def identify(base_config: Path, out_dir: Path) -> tuple[Path, dict[str, float]]:
     """dock-characterise on a fresh PX4 SIH; the overlay it wrote and its RESULT."""
     cfg = load_offboard_config(base_config)
     overlay = out_dir / "sih_identified.toml"
+    preflight = write_overlay_config(out_dir / "cfg_identify.toml", base_config, {"mission": SIH_PREFLIGHT})
     with start_sih(out_dir / "identify" / "px4", cfg) as _px4, Supervisor(out_dir / "identify") as sup:
         sup.start("characterise", console_command("dock-characterise") + [
-            "--config", str(base_config), "--connection", PX4_OFFBOARD, "--out", str(overlay), "--timeout", "240"])
+            "--config", str(preflight), "--connection", PX4_OFFBOARD, "--out", str(overlay), "--timeout", "240"])
         line = sup.wait_for(lambda ln: ln.process == "characterise" and ln.tag == "RESULT", timeout=300)
     if line is None or not isinstance(line.payload, dict) or not line.payload.get("ok"):
         raise RuntimeError(f"dock-characterise on PX4 SIH failed: {None if line is None else line.payload}")
@@ -186,7 +188,10 @@ def main(argv: list[str] | None = None) -> int:
     if overlay is None:
         overlay, summary.identified = identify(args.config.resolve(), args.out.resolve())
         log.info("identified on PX4 SIH: %s", summary.identified)
-    host_time = {"zenoh": {"accept_time_bases": ["host"]}}   # the virtual target is stamped with host UTC
+    # the virtual target is stamped with host UTC; PX4 SIH's default quad wanders 0.2-0.3 m at 0.1-0.3 m/s in its
+    # own position hold here (measured on its GCS link), so its preflight "at the start" is wider (not a docking
+    # tolerance: the capture rule below is the config's)
+    host_time = {"zenoh": {"accept_time_bases": ["host"]}, "mission": SIH_PREFLIGHT}
     configs = {"identified": write_overlay_config(args.out / "cfg_identified.toml", overlay.resolve(), host_time),
                "default": write_overlay_config(args.out / "cfg_default.toml", args.config.resolve(), host_time)}
     for k in range(args.runs):

@@ -80,7 +80,9 @@ class PreflightSettings:
         bottom = max(p.size[-1] - p.pos[2] for p in hull_primitives(cfg.airframe, vehicle.arm_length_m))
         x, y, z = (float(v) for v in start)
         return cls(start_enu=(x, y, z), ground_origin_enu=(x, y, bottom + 0.001),
-                   yaw_enu=math.radians(cfg.scenario.yaw_deg), hold_on_handover=hold_on_handover)
+                   yaw_enu=math.radians(cfg.scenario.yaw_deg), hold_on_handover=hold_on_handover,
+                   position_tolerance_m=cfg.mission.preflight_position_tolerance_m,
+                   speed_tolerance_mps=cfg.mission.preflight_speed_tolerance_mps)
 
 
 class Preflight:
