@@ -68,6 +68,9 @@ CAMPAIGNS = (
                       "through the SITL). \"Capture held 0.5 s\": the latch closes only after the capture rule has "
                       "held for 0.5 s without a break (`docking.capture_dwell_s`), so a fly-through does not count; "
                       "the \"held 0.5 s within eps_p\" column measures the same on every row from truth.")),
+    CampaignEntry("px4_held", "configs/campaigns/px4_held.toml",
+                  "A held capture on real PX4 (issue 13): the capture-hold glide and the hover-thrust estimate",
+                  needs_px4=True),
 )
 # campaigns whose rows switch things off on purpose: not counted in the no-collision goal
 _ABLATIONS = frozenset({"ablation", "realistic_ablation"})
@@ -91,6 +94,7 @@ COMMANDS = [
     ".venv/bin/dock-campaign configs/campaigns/realistic_ablation.toml --out runs/realistic_ablation",
     ".venv/bin/dock-campaign configs/campaigns/mismatch.toml --out runs/mismatch",
     ".venv/bin/dock-campaign configs/campaigns/px4.toml --out runs/px4 --workers 1   # PX4 SITL: ~25 min",
+    ".venv/bin/dock-campaign configs/campaigns/px4_held.toml --out runs/px4_held --workers 1   # PX4 SITL: ~10 min",
     ".venv/bin/python benchmarks/campaign.py --json runs/benchmark.json",
     ".venv/bin/dock-results --runs runs --out docs/results.md",
 ]
@@ -280,6 +284,15 @@ def check_goals(results: dict[str, CampaignResults], bench: dict | None) -> list
     px = results.get("px4")
     if px is not None:
         out += px4_goals(px)
+    ph = results.get("px4_held")
+    if ph is not None:
+        for c in ph.cases:
+            if ", PX4," not in c.label:
+                continue
+            out.append(_goal_docked(c, 10, f"{c.label}: 10/10 docked"))
+            cone = _max(c.values("peak_cone_violation_deg")) or 0.0
+            out.append(GoalCheck(f"{c.label}: peak cone violation <= 1 deg", f"max {_f(cone)} deg", cone <= 1.0,
+                                 "" if cone <= 1.0 else f"over by {cone - 1.0:.2f} deg"))
     all_rows = [r for res in results.values() if res.entry.key not in _ABLATIONS for c in res.cases for r in c.rows]
     if all_rows:
         coll = sum(int(r["collisions"] or 0) for r in all_rows)
