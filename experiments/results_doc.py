@@ -318,12 +318,10 @@ def px4_goals(px: CampaignResults) -> list[GoalCheck]:
             ratio = t_px4 / t_emu
             out.append(GoalCheck(f"{case}: PX4 mean dock time within 20 % of the emulated one",
                                  f"{t_px4:.2f} s vs {t_emu:.2f} s ({(ratio - 1) * 100:+.0f} %)", abs(ratio - 1) <= 0.2))
+    # the held capture with the paper's planner: the baseline of configs/campaigns/px4_held.toml, whose cases carry
+    # issue 13's cone goal
     for case in ("static target, PX4, capture held 0.5 s", "constant-velocity target, PX4, capture held 0.5 s"):
-        c = px.case(case)
-        out.append(_goal_docked(c, 10, f"{case}: 10/10 docked"))
-        cone = _max(c.values("peak_cone_violation_deg")) or 0.0
-        out.append(GoalCheck(f"{case}: peak cone violation <= 1 deg", f"max {_f(cone)} deg", cone <= 1.0,
-                             "" if cone <= 1.0 else f"over by {cone - 1.0:.2f} deg"))
+        out.append(_goal_docked(px.case(case), 10, f"{case} (paper's planner): 10/10 docked"))
     return out
 
 
@@ -363,7 +361,7 @@ def _robust_goals(results: dict[str, CampaignResults]) -> list[GoalCheck]:
 
 
 def goals_table(checks: list[GoalCheck]) -> str:
-    lines = ["| goal (issue 5) | measured | met | note |", "|---|---|---|---|"]
+    lines = ["| goal (from the issues) | measured | met | note |", "|---|---|---|---|"]
     for g in checks:
         lines.append(f"| {g.goal} | {g.measured} | {'yes' if g.met else '**no**'} | {g.note} |")
     return "\n".join(lines) + "\n"
