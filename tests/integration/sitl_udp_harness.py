@@ -223,7 +223,14 @@ class Client:
         return self.recv("COMMAND_ACK", timeout, lambda m: m.command == command)
 
     def set_mode(self, main: int, sub: int = 0, timeout: float = 10.0) -> Any:
-        return self.command(M.MAV_CMD_DO_SET_MODE, 129, main, sub, timeout=timeout)
+        """The last COMMAND_ACK: a refused OFFBOARD is acked twice, ACCEPTED then TEMPORARILY_REJECTED, as by PX4."""
+        ack = self.command(M.MAV_CMD_DO_SET_MODE, 129, main, sub, timeout=timeout)
+        while ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
+            again = self.recv("COMMAND_ACK", 0.3, lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
+            if again is None:
+                break
+            ack = again
+        return ack
 
     def setpoint(self, q: list[float], thrust: float, type_mask: int = 7) -> None:
         self.send(self.conn.mav.set_attitude_target_encode(0, self.target_system, 1, type_mask, q, 0, 0, 0, thrust))
