@@ -167,9 +167,8 @@ def observe(link: VehicleLink, cfg: OffboardConfig, autopilot: str, boot_window_
             preflight.update(clk.newest)
     obs.preflight_modes = clk.modes[n_modes:]
 
-    run = CharacteriseRun(link, CharacteriseSettings(hover_guess=cfg.vehicles.chaser.hover_thrust,
-                                                     gravity=cfg.world.gravity), time.monotonic)
-    run.session = session                             # 4. identification, on the same session
+    run = CharacteriseRun(link, CharacteriseSettings(hover_guess=cfg.vehicles.chaser.hover_thrust,  # 4. identification
+                                                     gravity=cfg.world.gravity), time.monotonic, session=session)
     while not run.step():
         if time.monotonic() > deadline:
             run.char.abort("timed out")

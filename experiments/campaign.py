@@ -143,7 +143,9 @@ def autopilots(config: str | Path, overrides: dict[str, Any]) -> set[str]:
 
 
 def on_px4(spec: TrialSpec) -> bool:
-    return autopilots(spec.config, spec.overrides) == {"px4"}
+    from experiments.lockstep import plant_overrides
+
+    return autopilots(spec.config, plant_overrides(spec.overrides, spec.sitl_overrides)) == {"px4"}
 
 
 def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
@@ -164,7 +166,7 @@ def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
         # The processes read the overlay; the run folder names it (and no overrides on top of it).
         write_run_config(run_dir, px4.config_path, {}, spec.seed)
         cfg = load_offboard_config(Path(spec.config), spec.overrides)
-        sim_time, wall_time, rtf = px4.sim_time_s, px4.wall_time_s, px4.real_time_factor
+        sim_time, wall_time = None, px4.wall_time_s   # sim time: from the truth log below (boot, preflight too)
         extra = {"autopilot": "px4", "px4_reason": px4.demo.reason}
     else:
         from experiments.lockstep import LockstepTrial
@@ -174,9 +176,12 @@ def run_trial_spec(spec: TrialSpec) -> dict[str, Any]:
                               sitl_overrides=spec.sitl_overrides)
         result = trial.run()
         cfg = trial.cfg
-        sim_time, wall_time, rtf = result.sim_time_s, result.wall_time_s, result.real_time_factor
+        sim_time, wall_time = result.sim_time_s, result.wall_time_s
         extra = {"autopilot": "emulated"}
-    metrics = compute_metrics(load_run_folder(run_dir), cfg)
+    run = load_run_folder(run_dir)
+    metrics = compute_metrics(run, cfg)
+    sim_time = float(run.truth.t[-1]) if sim_time is None else sim_time
+    rtf = sim_time / wall_time if wall_time > 0 else math.inf
     row = {
         "case": spec.case_label,
         "case_index": spec.case_index,

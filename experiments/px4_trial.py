@@ -18,7 +18,6 @@ from typing import Any
 
 from dockconfig.overlay import write_overlay_config
 from experiments.orchestration.demo import DemoOptions, DemoResult, run_demo
-from experiments.run_folder import TRUTH_FILE, read_truth
 
 log = logging.getLogger(__name__)
 
@@ -29,12 +28,7 @@ OVERLAY_FILE = "config.toml"
 class Px4TrialResult:
     demo: DemoResult
     config_path: Path      # the overlay the processes read
-    sim_time_s: float      # simulation time the SITL ran (PX4 boot, preflight and the manoeuvre)
     wall_time_s: float
-
-    @property
-    def real_time_factor(self) -> float:
-        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float("inf")
 
 
 def run_px4_trial(config: Path, seed: int, run_dir: Path, overrides: dict[str, Any] | None = None,
@@ -47,10 +41,8 @@ def run_px4_trial(config: Path, seed: int, run_dir: Path, overrides: dict[str, A
     result = run_demo(DemoOptions(config=cfg_path, run_dir=run_dir, seed=seed, quiet=True, autopilot="px4",
                                   px4_dir=px4_dir))
     wall = time.perf_counter() - t0
-    truth_path = run_dir / TRUTH_FILE
-    sim = float(read_truth(truth_path).t[-1]) if truth_path.exists() else 0.0
     log.info("px4 trial seed %d: docked=%s reason=%s (%.1f s wall)", seed, result.docked, result.reason, wall)
-    return Px4TrialResult(result, cfg_path, sim, wall)
+    return Px4TrialResult(result, cfg_path, wall)
 
 
 __all__ = ["OVERLAY_FILE", "Px4TrialResult", "run_px4_trial"]

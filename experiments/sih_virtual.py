@@ -33,6 +33,7 @@ from scipy.spatial.transform import Rotation
 
 from dockconfig.overlay import write_overlay_config
 from experiments.orchestration.supervisor import Supervisor, console_command, free_port
+from experiments.run_folder import read_offboard_log
 from offboard.app.run_log import MISSION_START_EVENT
 from offboard.config import OffboardConfig, load_offboard_config
 from offboard.link.telemetry import Attitude, LocalPosition
@@ -98,17 +99,10 @@ def identify(base_config: Path, out_dir: Path) -> tuple[Path, dict[str, float]]:
 
 
 def _mission_start(log_path: Path) -> float | None:
+    """The companion's "mission start" event (PX4's clock) from its run log, once it is there."""
     if not log_path.exists():
         return None
-    for line in log_path.read_text(errors="replace").splitlines():
-        if MISSION_START_EVENT in line:
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if rec.get("kind") == "event" and rec.get("text") == MISSION_START_EVENT:
-                return float(rec["t"])
-    return None
+    return next((e.time_s for e in read_offboard_log(log_path).events if e.text == MISSION_START_EVENT), None)
 
 
 def dock_once(config: Path, run_dir: Path, label: str, seed: int, after_start_s: float = 20.0) -> SihRun:
@@ -130,7 +124,7 @@ def dock_once(config: Path, run_dir: Path, label: str, seed: int, after_start_s:
             "--run-dir", str(run_dir / "offboard"), "--max-wall", "150"])
         q = np.array([1.0, 0.0, 0.0, 0.0])
         deadline = time.monotonic() + 160
-        last_hb = requested = -math.inf
+        last_hb = requested = looked = -math.inf
         while time.monotonic() < deadline:
             now = time.monotonic()
             if now - last_hb >= 1.0:
@@ -149,7 +143,9 @@ def dock_once(config: Path, run_dir: Path, label: str, seed: int, after_start_s:
                     dv = float(np.linalg.norm(item.velocity_enu))
                     samples.append((item.time_boot_s, dp, dv))
             if run.mission_start_s is None:
-                run.mission_start_s = _mission_start(run_dir / "offboard" / "offboard.jsonl")
+                if now - looked >= 0.5:           # the log grows by a plan a cycle: do not re-read it each loop
+                    run.mission_start_s = _mission_start(run_dir / "offboard" / "offboard.jsonl")
+                    looked = now
             elif samples and samples[-1][0] > run.mission_start_s + after_start_s:
                 break
             if not sup.children["offboard"].alive:

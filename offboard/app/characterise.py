@@ -135,7 +135,6 @@ class Characteriser:
         self._last_p: np.ndarray | None = None
         self._last_v: np.ndarray | None = None
         self._last_tilt = (0.0, 0.0)
-        self.vertical_drag_per_mass = math.nan   # the thrust fit's linear drag, 1/s (a by-product)
 
     # ---- inputs -------------------------------------------------------------------------------------------
     def feed(self, item: object) -> None:
@@ -242,10 +241,9 @@ class Characteriser:
         angle = [s for s in self._steps if s.kind is Segment.ANGLE]
         thrust = [s for s in self._steps if s.kind is Segment.THRUST and s.value != 0.0]
         a_per_thrust = self.s.gravity / self._hover
-        first_order = self._fit_thrust(thrust, a_per_thrust, False)
-        drag = self.vertical_drag_per_mass
-        return Identification(self._fit_angle(angle, False), first_order,
-                              self._fit_angle(angle, True), self._fit_thrust(thrust, a_per_thrust, True),
+        first_order, drag = self._fit_thrust(thrust, a_per_thrust, False)
+        dead_time, _ = self._fit_thrust(thrust, a_per_thrust, True)
+        return Identification(self._fit_angle(angle, False), first_order, self._fit_angle(angle, True), dead_time,
                               self._hover, a_per_thrust, drag)
 
     def _command_before(self, t: float) -> float:
@@ -267,12 +265,13 @@ class Characteriser:
                                    for tt, y, y0, a in data])
         return _solve(residuals, data, [0.1, 0.02] if dead_time else [0.1], scale=lambda x: x[3] - x[2])
 
-    def _fit_thrust(self, steps: list[_Step], a_per_thrust: float, dead_time: bool) -> LagFit:
+    def _fit_thrust(self, steps: list[_Step], a_per_thrust: float, dead_time: bool) -> tuple[LagFit, float]:
         """Vertical velocity from the open-loop hover before each step (``thrust_pre_s``) to its end, as
         v' = c + da L(t) - k v: a constant acceleration c per step (the hover estimate's small error), the step
         da through the first-order lag L (behind a dead time), and a linear drag k shared by all steps. The drag is
         fitted, not assumed: left out, it bends the velocity ramp and the lag comes out low (0.013-0.019 s against
-        0.0216 s on this SITL, whose air drags at 0.25 /s). Per step v(0) and c are fitted with the lag."""
+        0.0216 s on this SITL, whose air drags at 0.25 /s). Per step v(0) and c are fitted with the lag. Returns the
+        lag fit and the drag (1/s)."""
         data = []
         for st in steps:
             t, v = self._vel.window(st.start_s - self.s.thrust_pre_s + 0.05, st.start_s + st.duration_s)
@@ -306,9 +305,8 @@ class Characteriser:
         r = residuals(sol.x)
         rms = float(np.sqrt(np.mean(r ** 2))) if r.size else math.nan
         ref = float(np.sqrt(np.mean([(da * tt[-1]) ** 2 for tt, _, da in data if len(tt)]))) if data else math.nan
-        self.vertical_drag_per_mass = float(sol.x[k - 1])
-        return LagFit(float(sol.x[0]), float(sol.x[1]) if dead_time else 0.0, rms,
-                      rms / ref if ref > 0 else math.nan, int(r.size))
+        return (LagFit(float(sol.x[0]), float(sol.x[1]) if dead_time else 0.0, rms,
+                       rms / ref if ref > 0 else math.nan, int(r.size)), float(sol.x[k - 1]))
 
 
 def _solve(residuals, data, x0, scale) -> LagFit:  # noqa: ANN001
@@ -356,11 +354,12 @@ class CharacteriseRun:
     by the lockstep runner; must not own the link's lifetime."""
 
     def __init__(self, link, settings: CharacteriseSettings, clock,  # noqa: ANN001
-                 preflight: PreflightSettings | None = None) -> None:
+                 preflight: PreflightSettings | None = None, session: VehicleSession | None = None) -> None:
         """``preflight``: where to fly a vehicle found disarmed on the ground (PX4 boots there) before the steps,
-        with the autopilot's own modes (arm, takeoff, OFFBOARD position, Hold); None characterises in place."""
+        with the autopilot's own modes (arm, takeoff, OFFBOARD position, Hold); None characterises in place.
+        ``session``: the caller's session on ``link`` (it must ask for STREAMS_HZ), if it already has one."""
         self.link = link
-        self.session = VehicleSession(link, STREAMS_HZ, clock)
+        self.session = session if session is not None else VehicleSession(link, STREAMS_HZ, clock)
         self.preflight = None if preflight is None else Preflight(link, preflight, place=self.session.place)
         self.char = Characteriser(settings)
         self.t: float | None = None     # vehicle time of the newest telemetry
