@@ -14,8 +14,8 @@ from typing import Any, Literal
 from pydantic import Field, ValidationError
 
 from dockconfig.loader import ConfigFileError, describe_validation_error, read_config_data
-from dockconfig.schema import (DockingConfig, HullConfig, Obstacle, ScenarioConfig, Vec3, VehicleConfig, VehiclesConfig,
-                               WorldConfig, hover_thrust_problem)
+from dockconfig.schema import (DockingConfig, HullConfig, NonNegVec3, Obstacle, ScenarioConfig, Vec3, VehicleConfig,
+                               VehiclesConfig, WorldConfig, hover_thrust_problem)
 from dockconfig.schema import Strict as _Strict
 
 __all__ = ["ConfigError", "DockingConfig", "Obstacle", "OffboardConfig", "ScenarioConfig", "VehicleConfig",
@@ -40,6 +40,11 @@ class PlannerWeights(_Strict):
     # Linear penalty on the shared slack of the linearised obstacle and chaser-target distance rows (an exact
     # L-infinity penalty: one slack per constraint family over the horizon).
     rho_s: float = Field(default=1.0e4, gt=0)
+    # Weight on the change of each input (roll rad, pitch rad, thrust m/s^2) from one knot to the next and from
+    # the command in flight to the plan's first (the usual MPC "delta u" term; not in the paper, whose cost is
+    # [0, 0, 0] here). It keeps a replan from answering a few centimetres per second of estimate noise with a step
+    # of the attitude setpoint (scp.py).
+    r_rate: NonNegVec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 class PlannerConfig(_Strict):
@@ -110,6 +115,15 @@ class RelativeTrackConfig(_Strict):
     accel_std: float = Field(default=2.0, gt=0)             # relative acceleration (white), m/s^2 per axis
     gate_sigma: float = Field(default=5.0, gt=0)            # detections beyond this many sigma are rejected
     max_age_s: float = Field(default=0.5, gt=0)             # no detection for this long: the track is lost
+    # the target's velocity in the relative-velocity measurement: "reported", as in its newest sample (white noise,
+    # no lag), or "filter", the target filter's (smoothed with target_process_accel_std, so it lags a target that
+    # bobs in the wash: 0.08 m/s rms error in z on the precision case)
+    target_velocity: Literal["reported", "filter"] = "filter"
+    # the estimates' relative velocity is biased (each vehicle's velocity estimate wanders by ~0.01 m/s): the track
+    # estimates that bias as a Gauss-Markov state of this std and time constant, observable through the camera's
+    # positions; 0 = no bias state (the velocity measurement taken as unbiased)
+    velocity_bias_std: float = Field(default=0.0, ge=0)    # m/s per axis
+    velocity_bias_tau_s: float = Field(default=30.0, gt=0)
 
 
 class EstimatorConfig(_Strict):

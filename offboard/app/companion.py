@@ -225,7 +225,8 @@ class ChaserCompanion:
         accel = self._world_accel()
         self.chaser_filter.predict(dt, accel)
         self.chaser_filter.update(sample.position_enu, sample.velocity_enu)
-        if self.relative is not None and self.chaser_filter.initialised and self.target_filter.initialised:
+        if (self.relative is not None and self.cfg.estimator.relative.target_velocity == "filter"
+                and self.chaser_filter.initialised and self.target_filter.initialised):
             # a measurement of the relative velocity (noise velocity_noise_mps): the target filter's own velocity
             self.relative.add_velocity(t - self.cfg.estimator.telemetry_latency_s,
                                        self.target_filter.state()[1] - self.chaser_filter.velocity)
@@ -240,6 +241,7 @@ class ChaserCompanion:
         if target_state is not None:
             self.target_filter.update(target_state.position, target_state.velocity, target_state.vehicle_time_s)
             self.stats.target_age_s.append(max(0.0, t - target_state.vehicle_time_s))
+            self._fuse_reported_velocity(target_state)
 
         phase = self.mission.update(self._mission_inputs(t))
         if self.mission_start_s is None and phase.flying_plan:
@@ -265,6 +267,19 @@ class ChaserCompanion:
     def _reset_relative(self) -> None:
         if self.relative is not None:
             self.relative.reset()
+
+    def _fuse_reported_velocity(self, target_state) -> None:  # noqa: ANN001 - sharing.target_feed.ReceivedTarget
+        """The target's reported velocity minus the chaser's estimate, for the relative track, at the sample's
+        time: both vehicles' estimates are ``telemetry_latency_s`` old when stamped."""
+        rel = self.relative
+        if (rel is None or self.cfg.estimator.relative.target_velocity != "reported"
+                or not self.chaser_filter.initialised):
+            return
+        t_s = target_state.vehicle_time_s
+        if self._last_position_t is None or abs(t_s - self._last_position_t) > self.cfg.planner.dt:
+            return   # the chaser's estimate is not from about the same time
+        rel.add_velocity(t_s - self.cfg.estimator.telemetry_latency_s,
+                         np.asarray(target_state.velocity) - self.chaser_filter.velocity)
 
     def _fuse_detection(self, det: RelativeTarget) -> None:
         """A docking-camera detection: body FLU to world with the attitude estimate, into the relative track."""

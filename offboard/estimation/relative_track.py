@@ -12,7 +12,8 @@ The track: per world axis a constant-velocity Kalman filter of (r, r') with whit
 runs ``telemetry_latency_s`` behind the state it carries). It fuses
 - the camera's relative positions, noise ``sensor_noise_m + sensor_noise_per_m * range`` per axis, gated at
   ``gate_sigma`` (a false detection must not move the docking point; rejections are counted), and
-- the two estimates' relative velocity (target filter minus chaser filter), noise ``velocity_noise_mps``: the
+- the relative velocity of the two vehicles' estimates (the target's reported velocity, or its filter's, minus the
+  chaser filter's; ``target_velocity``), noise ``velocity_noise_mps``: the
   camera alone would give a relative velocity too noisy for a 5 cm/s capture; the vehicles' velocity biases
   (0.01 m/s each in configs/realistic.toml) are a fifth of that.
 Measurements are fused in time order: the camera's latency is longer than the telemetry's, so velocity
@@ -45,17 +46,27 @@ class RelativeTrack:
     def __init__(self, cfg: RelativeTrackConfig) -> None:
         self.cfg = cfg
         self.counters = RelativeTrackCounters()
+        # the velocity measurement's bias: a first-order Gauss-Markov process of std sigma_b and time constant tau
+        self._bias_var = cfg.velocity_bias_std ** 2
+        self._bias_tau = cfg.velocity_bias_tau_s
         self.reset()
 
     def reset(self) -> None:
-        # per world axis (r, r'); one covariance (p00, p01, p11) for the three axes: same noise, same updates.
-        # Python floats: a handful of 2x2 operations per measurement, where numpy's per-call cost would dominate
+        # per world axis (r, r', b), b the velocity measurement's bias; one covariance (3x3, rows of floats) for the
+        # three axes: same noise, same updates. Python floats: a handful of 3x3 operations per measurement, where
+        # numpy's per-call cost would dominate
         self._r: list[float] | None = None
         self._v = [0.0, 0.0, 0.0]
-        self._p = (0.0, 0.0, 0.0)
+        self._b = [0.0, 0.0, 0.0]
+        self._p = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self._t = -math.inf                 # truth time of the state
         self._last_detection = -math.inf
         self._velocities: deque = deque(maxlen=64)   # (time, relative velocity) waiting for a later detection
+
+    @property
+    def velocity_bias(self) -> tuple[float, float, float]:
+        """The estimated bias of the estimates' relative velocity, per world axis, m/s."""
+        return (self._b[0], self._b[1], self._b[2])
 
     def active(self, t: float) -> bool:
         """A detection was fused within ``max_age_s`` of truth time t."""
@@ -66,30 +77,38 @@ class RelativeTrack:
         if dt <= 0:
             return
         q = self.cfg.accel_std ** 2
-        p00, p01, p11 = self._p
-        # F P F^T + Q, F = [[1, dt], [0, 1]], Q the white-acceleration (dt^4/4, dt^3/2, dt^2) q
-        self._p = (p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt ** 4 / 4.0,
-                   p01 + dt * p11 + q * dt ** 3 / 2.0,
-                   p11 + q * dt * dt)
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = self._p
+        # F P F^T + Q, F = [[1, dt, 0], [0, 1, 0], [0, 0, phi]], Q: white acceleration (dt^4/4, dt^3/2, dt^2) q on
+        # (r, r') and the Gauss-Markov bias's sigma_b^2 (1 - phi^2)
+        phi = math.exp(-dt / self._bias_tau)
+        a00 = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt ** 4 / 4.0
+        a01 = p01 + dt * p11 + q * dt ** 3 / 2.0
+        a02 = phi * (p02 + dt * p12)
+        a11 = p11 + q * dt * dt
+        a12 = phi * p12
+        a22 = phi * phi * p22 + self._bias_var * (1.0 - phi * phi)
+        self._p = ((a00, a01, a02), (a01, a11, a12), (a02, a12, a22))
         r, v = self._r, self._v
         self._r = [r[0] + dt * v[0], r[1] + dt * v[1], r[2] + dt * v[2]]
+        self._b = [phi * b for b in self._b]
         self._t = t
 
     def _update(self, row: int, z, noise: float) -> None:
-        """Scalar-measurement update of state row ``row`` (0 position, 1 velocity) on every axis."""
-        p00, p01, p11 = self._p
+        """Scalar-measurement update on every axis: row 0 a position (H = [1, 0, 0]), row 1 a velocity
+        measurement (H = [0, 1, 1]: the relative velocity plus the estimates' bias)."""
+        p = self._p
+        ph = (p[0][0], p[1][0], p[2][0]) if row == 0 else (p[0][1] + p[0][2], p[1][1] + p[1][2], p[2][1] + p[2][2])
+        s = (ph[0] if row == 0 else ph[1] + ph[2]) + noise
+        k = (ph[0] / s, ph[1] / s, ph[2] / s)
+        # P - K (H P), with H P = ph^T (P symmetric)
+        self._p = tuple(tuple(p[i][j] - k[i] * ph[j] for j in range(3)) for i in range(3))
         if row == 0:
-            s = p00 + noise
-            k0, k1 = p00 / s, p01 / s
-            self._p = (p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01)
             innovation = [z[i] - self._r[i] for i in range(3)]
         else:
-            s = p11 + noise
-            k0, k1 = p01 / s, p11 / s
-            self._p = (p00 - k0 * p01, p01 - k0 * p11, p11 - k1 * p11)
-            innovation = [z[i] - self._v[i] for i in range(3)]
-        self._r = [self._r[i] + k0 * innovation[i] for i in range(3)]
-        self._v = [self._v[i] + k1 * innovation[i] for i in range(3)]
+            innovation = [z[i] - self._v[i] - self._b[i] for i in range(3)]
+        self._r = [self._r[i] + k[0] * innovation[i] for i in range(3)]
+        self._v = [self._v[i] + k[1] * innovation[i] for i in range(3)]
+        self._b = [self._b[i] + k[2] * innovation[i] for i in range(3)]
 
     def add_velocity(self, t: float, v_rel) -> None:  # noqa: ANN001 - three floats
         """The two estimates' relative velocity, for truth time t (fused once a detection as late has come)."""
@@ -120,7 +139,7 @@ class RelativeTrack:
                 self._predict(tv)
                 self._update(1, v, r_vel)
         self._predict(t)
-        bound = cfg.gate_sigma * math.sqrt(self._p[0] + r_pos)
+        bound = cfg.gate_sigma * math.sqrt(self._p[0][0] + r_pos)
         if max(abs(z[i] - self._r[i]) for i in range(3)) > bound:
             self.counters.rejected += 1
             return False
@@ -133,17 +152,34 @@ class RelativeTrack:
         # the relative velocity from the newest estimates at hand, else at rest
         v = list(self._velocities[-1][1]) if self._velocities else [0.0, 0.0, 0.0]
         self._velocities = deque(((tv, vv) for tv, vv in self._velocities if tv > t), maxlen=64)
-        self._r, self._v = list(z), v
-        self._p = (r_pos, 0.0, self.cfg.velocity_noise_mps ** 2)
+        # the bias estimate survives a restart (it belongs to the two estimates, not to the track)
+        self._r, self._v = list(z), [v[i] - self._b[i] for i in range(3)]
+        self._p = ((r_pos, 0.0, 0.0), (0.0, self.cfg.velocity_noise_mps ** 2, 0.0),
+                   (0.0, 0.0, self._bias_var))
         self._t = t
         self._last_detection = t
         self.counters.detections += 1
         self.counters.restarts += 1
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(relative position, relative velocity) carried to truth time t (constant velocity); call when
-        :meth:`active`."""
+        """(relative position, relative velocity) at truth time t; call when :meth:`active`.
+
+        The fused state stands at the last detection, one camera latency and up to a frame behind t. The velocity
+        measurements since then wait for a later detection (so that every measurement is fused in time order);
+        here they are applied to a copy, so the answer is as recent as the newest of them, and then carried to t
+        at constant velocity."""
         assert self._r is not None
-        dt = t - self._t
-        r, v = self._r, self._v
-        return np.array([r[0] + v[0] * dt, r[1] + v[1] * dt, r[2] + v[2] * dt]), np.array(v)
+        saved = (self._r, self._v, self._b, self._p, self._t)
+        try:
+            r_vel = self.cfg.velocity_noise_mps ** 2
+            for tv, v in self._velocities:
+                if tv > t:
+                    break
+                if tv >= self._t:
+                    self._predict(tv)
+                    self._update(1, v, r_vel)
+            dt = t - self._t
+            r, v = self._r, self._v
+            return np.array([r[0] + v[0] * dt, r[1] + v[1] * dt, r[2] + v[2] * dt]), np.array(v)
+        finally:
+            self._r, self._v, self._b, self._p, self._t = saved

@@ -88,6 +88,7 @@ class Planner:
                               + max(s.bounding_radius + math.hypot(*s.pos[:2]) for s in self.scp.distance.shapes_t)
                               + cfg.planner.collision_activation_margin)
         self._last_good: Plan | None = None
+        self._last_plan: Plan | None = None   # the last plan returned, fallbacks included: the one being flown
         self._hover = np.tile(self.scp.u_hover, (self.N, 1))
         self._hover.setflags(write=False)
         self.last_result: ScpResult | None = None
@@ -162,7 +163,8 @@ class Planner:
                 self._cone_latched = True
         return self._cone_latched
 
-    def reference(self, x0: np.ndarray, pos: np.ndarray, vel: np.ndarray, phase: Phase) -> ScpReference:
+    def reference(self, x0: np.ndarray, pos: np.ndarray, vel: np.ndarray, phase: Phase,
+                  u_prev: np.ndarray | None = None) -> ScpReference:
         dock = pos + self.offset
         cone = self._cone_switch(x0, pos, phase)
         h = self.cfg.planner.standoff_height
@@ -172,7 +174,16 @@ class Planner:
             target_ref, vel_ref = self._glide(x0, pos, vel)
         else:
             target_ref, vel_ref = dock - h * self.axis + self._detour(x0, pos), vel
-        return ScpReference(position=target_ref, velocity=vel_ref, target=pos, cone_apex=dock, cone_active=cone)
+        return ScpReference(position=target_ref, velocity=vel_ref, target=pos, cone_apex=dock, cone_active=cone,
+                            u_prev=u_prev)
+
+    def _command_in_flight(self, t0: float) -> np.ndarray | None:
+        """The input the last plan returned commands at t0 (the input-rate cost's u_{-1}); None before the first
+        plan, after it has run out, or with no input-rate cost."""
+        last = self._last_plan
+        if last is None or not self.scp.rate_cost or not 0.0 <= t0 - last.t0 < self.N * self.dt:
+            return None
+        return np.array(last.command_at(t0))
 
     def _glide(self, x0: np.ndarray, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Final-approach reference: on the docking axis, the height above the docking point decaying as
@@ -308,7 +319,12 @@ class Planner:
     # ------------------------------------------------------------------ the call
     def plan(self, chaser: ChaserEstimate, target: TargetPrediction, phase: Phase) -> Plan:
         x0, pos, vel = self._validate(chaser, target, phase)
-        ref = self.reference(x0, pos, vel, phase)
+        ref = self.reference(x0, pos, vel, phase, self._command_in_flight(target.t0))
+        plan = self._plan(x0, target, phase, ref)
+        self._last_plan = plan
+        return plan
+
+    def _plan(self, x0: np.ndarray, target: TargetPrediction, phase: Phase, ref: ScpReference) -> Plan:
         u_init = self._initial_guess(x0, target.t0, ref)
         res = self.scp.solve(x0, u_init, ref, self.yaw)
         self.last_result = res

@@ -19,7 +19,8 @@ Why it is lean (``15N + Kc + 2`` variables, ``(20 + n_obs) N + 5 Kc + 2`` rows; 
     ``|s_k - s_bar_k| <= max_j |u_j - u_bar_j|`` follows, and p, v enter the model linearly.
   * Linearised obstacle and chaser-target distance rows share one slack per family (an exact L-infinity
     penalty), the cone has one slack per cone knot as in the paper.
-  * ``P`` is diagonal and constant; per iteration only ``q``, ``b`` and the Jacobian-dependent values of ``A``
+  * ``P`` is constant, diagonal unless ``weights.r_rate`` charges input changes (then tridiagonal in the input
+    block); per iteration only ``q``, ``b`` and the Jacobian-dependent values of ``A``
     change, written into preallocated arrays by a single fancy-index.
 
 The SCvx loop (``ScpProblem.solve``): the nominal is the nonlinear rollout of the warm start. Each iteration
@@ -61,6 +62,9 @@ class ScpReference:
     target: np.ndarray  # (N+1, 3) target body position (chaser-target distance)
     cone_apex: np.ndarray  # (N+1, 3) docking point of the chaser body (cone apex shifted to body origin)
     cone_active: bool
+    # the command in flight when the plan starts: the input-rate cost's u_{-1} (None: the nominal's own u_0,
+    # so only the changes within the horizon are charged)
+    u_prev: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -357,7 +361,18 @@ class ScpProblem:
         diag[self.iS] = 2 * ws
         diag[self.iU] = 2 * (wu + wt.rho_u)
         diag[self.iNU] = 2 * wt.rho_nu
-        self.P = sp.diags(diag, format="csc")
+        self.wr = np.asarray(wt.r_rate, float)   # input-rate weights (0: the paper's cost)
+        self.rate_cost = bool(np.any(self.wr > 0.0))
+        if self.rate_cost:
+            # sum_k wr (du_k - du_{k-1})^2 over k = 0..N-1 (du_{-1} = 0: the command in flight is data): 4 wr on
+            # the diagonal (2 wr for the last input), -2 wr between consecutive knots (upper triangle only)
+            diag[self.iU] += 2.0 * self.wr * np.where(np.arange(N)[:, None] < N - 1, 2.0, 1.0)
+            rows, cols = self.iU[:-1].ravel(), self.iU[1:].ravel()
+            off = sp.csc_matrix((np.tile(-2.0 * self.wr, N - 1), (rows, cols)), shape=(n, n))
+            self.P = (sp.diags(diag, format="csc") + off).tocsc()
+            self.P.sort_indices()
+        else:
+            self.P = sp.diags(diag, format="csc")
         self._q = np.zeros(n)
         self._q[self.iSIG] = wt.rho_c
         self._q[self.iSOBS] = self._q[self.iSCOL] = wt.rho_s
@@ -407,8 +422,20 @@ class ScpProblem:
         dv = X[1:, VS] - ref.velocity[1:]
         du = U - self.u_cost_ref
         # ndarray.sum is np.sum's own reduction (np.add.reduce), without its dispatch
-        return float((self.wp * dp * dp).sum() + (self.wv * dv * dv).sum() + (self.ws * X[1:, SS] ** 2).sum()
+        cost = float((self.wp * dp * dp).sum() + (self.wv * dv * dv).sum() + (self.ws * X[1:, SS] ** 2).sum()
                      + (self.wu * du * du).sum())
+        if self.rate_cost:
+            c = self._input_changes(U, ref)
+            cost += float((self.wr * c * c).sum())
+        return cost
+
+    @staticmethod
+    def _input_changes(U: np.ndarray, ref: ScpReference) -> np.ndarray:
+        """(N, 3) u_k - u_{k-1}, with u_{-1} the command in flight (``ref.u_prev``; u_0 itself when unknown)."""
+        c = np.empty_like(U)
+        c[1:] = U[1:] - U[:-1]
+        c[0] = 0.0 if ref.u_prev is None else U[0] - ref.u_prev
+        return c
 
     def constraint_penalty(self, X: np.ndarray, ref: ScpReference, col: CollisionLinearisation) -> float:
         """Exact penalties of the (nonlinear) obstacle and cone constraints, linearised distance rows."""
@@ -525,6 +552,11 @@ class ScpProblem:
         self._q_v[...] = 2.0 * self.wv * (v_bar[1:] - ref.velocity[1:])
         self._q_s[...] = 2.0 * self.ws * s_bar[1:]
         self._q_u[...] = 2.0 * self.wu * (U - self.u_cost_ref)
+        if self.rate_cost:   # gradient of sum_k wr c_k^2 at the nominal: 2 wr (c_k - c_{k+1}), c_N = 0
+            c = self._input_changes(U, ref)
+            g = c.copy()
+            g[:-1] -= c[1:]
+            self._q_u[...] += 2.0 * self.wr * g
         if self.solver is not None:
             if self.solver.needs_full_A:
                 a_data = vals[self._perm]
