@@ -128,6 +128,16 @@ class EstimatorConfig(_Strict):
     # wash accelerates back and forth: 0.5 a t^2 of a 0.5 s fit over 2.5 s put the predicted docking point a
     # metre or more away (target_filter.py ``predict_trajectory``; docs/results.md "Deviations")
     target_accel_decay_s: float = Field(default=0.0, ge=0)
+    # window of the target's reported velocities whose heading's line fit gives its turn rate, s; 0 = off. With a
+    # significant turn rate the prediction turns at it (a coordinated turn: constant speed and rate) instead of
+    # running off along the tangent (target_filter.py ``turn_rate``; measured in configs/realistic.toml)
+    target_turn_window_s: float = Field(default=0.0, ge=0, le=10)
+    # ... used only when every sample of the window is at least this fast (slower, the heading is the noise's), m/s
+    target_turn_min_speed_mps: float = Field(default=0.2, gt=0)
+    # ... at most this (faster is not a turn the vehicle can hold), rad/s
+    target_turn_max_rate_rad_s: float = Field(default=1.5, gt=0)
+    # ... and at least this many standard errors of the heading fit away from zero (else: straight), -
+    target_turn_significance: float = Field(default=3.0, ge=0)
     # age of the vehicles' telemetry state when it is sent (estimator output delay, link), s; the chaser's
     # estimate is carried forward by it through the planner's model under the commands in force, and the target's
     # prediction starts this much later (estimation/latency.py). 0 = off (plan from the reported state)

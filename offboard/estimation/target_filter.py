@@ -19,6 +19,17 @@ k (w - v)), which the CV model, tuned smooth for a steady target, lags by a few 
 prediction falls behind over the 2.5 s horizon. So when the samples carry velocity, a least-squares line through
 the reported velocities of the last window gives the current velocity and acceleration, and the horizon
 prediction uses those (position stays the filter's). Without velocity samples nothing changes.
+Coordinated turn (``estimator.target_turn_window_s`` > 0): a target flying a curve (constant speed, constant turn
+rate) leaves a straight-line (or fading-acceleration) prediction on the tangent: on a 0.8 m circle at 0.5 m/s that
+is 12 cm off at 1 s and 85 cm at the horizon's 2.5 s, and the planner's cone, built on the predicted docking
+points, holds the chaser outside the real one. The turn rate is the slope of a line through the heading of the
+reported horizontal velocities of the window (d heading / dt = (v x a)_z / |v|^2, estimated from many samples
+rather than from one noisy acceleration); it is used only where it means something: every sample of the window
+at least ``target_turn_min_speed_mps``, the rate at most ``target_turn_max_rate_rad_s`` and at least
+``target_turn_significance`` standard errors of the fit from zero. Then the prediction's horizontal velocity turns
+at that rate (position its exact integral), and only the rest of the acceleration (the drift fit's minus the
+turn's centripetal part) goes the straight-line way (fading with ``target_accel_decay_s``); otherwise nothing
+changes.
 
 Each update carries the sample's vehicle time: the filter predicts to it first, and a sample not newer than
 the last one is dropped and counted. Position innovations are NIS-gated (gating.py); when the gate has
@@ -95,9 +106,15 @@ class TargetFilter:
         self._q = float(cfg.target_process_accel_std) ** 2  # type: ignore[attr-defined]
         self._drift_window = float(getattr(cfg, "target_drift_window_s", 0.0) or 0.0)
         self._accel_decay = float(getattr(cfg, "target_accel_decay_s", 0.0) or 0.0)
-        # reported velocities in the drift window; 40 Hz samples, bounded generously
+        self._turn_window = float(getattr(cfg, "target_turn_window_s", 0.0) or 0.0)
+        self._turn_min_speed = float(getattr(cfg, "target_turn_min_speed_mps", 0.2))
+        self._turn_max_rate = float(getattr(cfg, "target_turn_max_rate_rad_s", 1.5))
+        self._turn_significance = float(getattr(cfg, "target_turn_significance", 3.0))
+        # reported velocities of the longer of the drift and turn windows; 40 Hz samples, bounded generously
+        self._history_s = max(self._drift_window, self._turn_window)
         self._velocities: deque[tuple[float, np.ndarray]] = deque(maxlen=1024)
         self._drift_cache: tuple | None = None   # (window key, drift_fit result)
+        self._turn_cache: tuple | None = None    # (window key, turn_rate result)
         # (block function, noise intensity) per model; one entry except for the IMM
         if self.model == "cv":
             self._models = [(_cv_blocks, self._q)]
@@ -255,11 +272,17 @@ class TargetFilter:
         return True
 
     def _remember_velocity(self, t: float, v: np.ndarray) -> None:
-        if self._drift_window <= 0.0:
+        if self._history_s <= 0.0:
             return
         self._velocities.append((t, v.copy()))
-        while self._velocities and self._velocities[0][0] < t - self._drift_window:
+        while self._velocities and self._velocities[0][0] < t - self._history_s:
             self._velocities.popleft()
+
+    def _window(self, span_s: float) -> list[tuple[float, np.ndarray]]:
+        """The remembered (time, velocity) samples of the last ``span_s`` up to the newest (as the history is kept:
+        with one window, all of it)."""
+        start = self._velocities[-1][0] - span_s
+        return [tv for tv in self._velocities if tv[0] >= start]
 
     def drift_fit(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(velocity at the last update, acceleration) from the line through the reported velocities of the drift
@@ -271,16 +294,51 @@ class TargetFilter:
         if self._drift_cache is not None and self._drift_cache[0] == key:
             fit = self._drift_cache[1]
             return None if fit is None else (fit[0].copy(), fit[1].copy())
-        ts = np.fromiter((t for t, _ in self._velocities), float, len(self._velocities)) - self.time_s
-        if -ts[0] < 0.5 * self._drift_window:
+        window = self._window(self._drift_window)
+        ts = np.fromiter((t for t, _ in window), float, len(window)) - self.time_s
+        if len(window) < 5 or -ts[0] < 0.5 * self._drift_window:
             self._drift_cache = (key, None)
             return None
-        vs = np.array([v for _, v in self._velocities])
+        vs = np.array([v for _, v in window])
         tc = ts - ts.mean()
         a = (tc @ (vs - vs.mean(axis=0))) / float(tc @ tc)
         v0 = vs.mean(axis=0) - a * ts.mean()
         self._drift_cache = (key, (v0, a))
         return v0.copy(), a.copy()
+
+    def turn_rate(self) -> float | None:
+        """The target's turn rate (rad/s, positive counter-clockwise seen from above: about ENU up) from the heading
+        of its reported horizontal velocities over the turn window; None when the turn model is off, the window
+        holds too few samples (under half its span), the target is too slow for its heading to mean anything, or
+        the rate is implausible or not significant (module docstring): the prediction is then the straight one."""
+        if self._turn_window <= 0.0 or len(self._velocities) < 5 or self.time_s is None:
+            return None
+        key = (self.time_s, self._velocities[0][0], len(self._velocities))
+        if self._turn_cache is not None and self._turn_cache[0] == key:
+            return self._turn_cache[1]
+        self._turn_cache = (key, self._fit_turn_rate())
+        return self._turn_cache[1]
+
+    def _fit_turn_rate(self) -> float | None:
+        window = self._window(self._turn_window)
+        if len(window) < 5:
+            return None
+        ts = np.fromiter((t for t, _ in window), float, len(window)) - self.time_s  # type: ignore[operator]
+        if -ts[0] < 0.5 * self._turn_window:
+            return None
+        vh = np.array([v[:2] for _, v in window])
+        if float(np.min(np.hypot(vh[:, 0], vh[:, 1]))) < self._turn_min_speed:
+            return None
+        heading = np.unwrap(np.arctan2(vh[:, 1], vh[:, 0]))
+        tc = ts - ts.mean()
+        sxx = float(tc @ tc)
+        rate = float(tc @ (heading - heading.mean())) / sxx
+        residual = heading - heading.mean() - rate * tc
+        # standard error of the slope from the residuals (the turbulence's heading wobble, not the sensor's noise)
+        se = math.sqrt(float(residual @ residual) / max(len(ts) - 2, 1) / sxx)
+        if abs(rate) > self._turn_max_rate or abs(rate) < max(self._turn_significance * se, 1e-6):
+            return None
+        return rate
 
     def _fit_velocity(self) -> tuple[np.ndarray | None, float | None]:
         """Least-squares velocity through the rejected samples and its variance (None if too few)."""
@@ -311,12 +369,27 @@ class TargetFilter:
         if fit is not None:
             v, a = fit
         tt = tau[:, None]
+        rate = self.turn_rate()
+        turn_p = turn_v = None
+        if rate is not None:
+            # coordinated turn: the horizontal velocity rotates at ``rate``; what of the acceleration is not the
+            # turn's centripetal part (rate z x v) goes on as below. Position: the exact integral of the rotation.
+            a = a.copy()
+            a[0] += rate * v[1]
+            a[1] -= rate * v[0]
+            c, s_ = np.cos(rate * tau), np.sin(rate * tau)
+            turn_p = np.column_stack([(s_ * v[0] - (1.0 - c) * v[1]) / rate,
+                                      ((1.0 - c) * v[0] + s_ * v[1]) / rate, v[2] * tau])
+            turn_v = np.column_stack([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1], np.full(len(tau), v[2])])
+        # the straight-line part: the velocity (unless the turn carries it) and the acceleration
+        lin_p = v * tt if turn_p is None else turn_p
+        lin_v = np.broadcast_to(v, (len(tau), 3)) if turn_v is None else turn_v
         if self._accel_decay > 0.0:
             # a(t) = a exp(-t / T): the acceleration of a vehicle that holds its own position is a transient, not
             # a trend; integrated exactly: v + a T (1 - e), p + v t + a T (t - T (1 - e)), e = exp(-t / T)
             T = self._accel_decay
             grow = T * (1.0 - np.exp(-np.maximum(tt, 0.0) / T))
-            return p + v * tt + a * T * (tt - grow), v + a * grow
-        positions = p + v * tt + 0.5 * a * tt * tt
-        velocities = v + a * tt
+            return p + lin_p + a * T * (tt - grow), lin_v + a * grow
+        positions = p + lin_p + 0.5 * a * tt * tt
+        velocities = lin_v + a * tt
         return positions, velocities
