@@ -124,6 +124,11 @@ class RelativeTrackConfig(_Strict):
     # positions; 0 = no bias state (the velocity measurement taken as unbiased)
     velocity_bias_std: float = Field(default=0.0, ge=0)    # m/s per axis
     velocity_bias_tau_s: float = Field(default=30.0, gt=0)
+    # the answer of ``state(t)`` includes the velocity measurements newer than the last camera frame (fused on a
+    # copy); false: the fused state at the last frame, carried to t at constant velocity. Fresher, but it follows the
+    # velocity measurements' noise: realistic, moderate, seeds 1-20, 9 of 60 trials over 2 deg of the cone against
+    # 6 without (static, constant velocity, circling), so off
+    fuse_newest_velocity: bool = False
 
 
 class EstimatorConfig(_Strict):

@@ -44,8 +44,9 @@ def test_the_velocity_bias_state_takes_the_estimates_bias_out_of_the_relative_ve
     assert with_bias.velocity_bias == pytest.approx(bias, abs=0.006)
 
 
-def test_the_relative_velocity_includes_measurements_newer_than_the_last_detection():
-    track = RelativeTrack(RelativeTrackConfig(enabled=True))
+@pytest.mark.parametrize("newest", [True, False])
+def test_fuse_newest_velocity_uses_measurements_newer_than_the_last_detection(newest):
+    track = RelativeTrack(RelativeTrackConfig(enabled=True, fuse_newest_velocity=newest))
     for k in range(60):                                     # 2 s at rest
         t = k / 30.0
         track.add_velocity(t - 0.01, np.zeros(3))
@@ -54,7 +55,10 @@ def test_the_relative_velocity_includes_measurements_newer_than_the_last_detecti
     for j in range(1, 4):                                   # then the pair starts to close at 0.2 m/s
         track.add_velocity(last + 0.01 * j, np.array([0.0, 0.0, 0.2]))
     _, v = track.state(last + 0.03)
-    assert v[2] > 0.1                                       # seen before the next frame arrives
+    if newest:
+        assert v[2] > 0.1                                   # seen before the next frame arrives
+    else:
+        assert v[2] == pytest.approx(0.0, abs=1e-9)         # only once the next frame has been fused
     _, v_at_frame = track.state(last)
     assert v_at_frame[2] == pytest.approx(0.0, abs=1e-9)    # and the fused state itself is untouched
 

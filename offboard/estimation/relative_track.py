@@ -169,6 +169,10 @@ class RelativeTrack:
         here they are applied to a copy, so the answer is as recent as the newest of them, and then carried to t
         at constant velocity."""
         assert self._r is not None
+        if not self.cfg.fuse_newest_velocity:
+            dt = t - self._t
+            r, v = self._r, self._v
+            return np.array([r[0] + v[0] * dt, r[1] + v[1] * dt, r[2] + v[2] * dt]), np.array(v)
         saved = (self._r, self._v, self._b, self._p, self._t)
         try:
             r_vel = self.cfg.velocity_noise_mps ** 2
