@@ -18,6 +18,7 @@ import logging
 import math
 
 import numpy as np
+from numpy import dot
 from filterpy.kalman import KalmanFilter
 
 from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonitor, velocity_noise as _velocity_noise
@@ -25,6 +26,7 @@ from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonito
 log = logging.getLogger(__name__)
 
 _I3 = np.eye(3)
+_I9 = np.eye(9)
 _Z3 = np.zeros((3, 3))
 _H = np.hstack([_I3, _Z3, _Z3])
 _H_PV = np.vstack([np.hstack([_I3, _Z3, _Z3]), np.hstack([_Z3, _I3, _Z3])])
@@ -128,7 +130,11 @@ class ChaserFilter:
         if dt == 0.0 or not self.initialised:
             return
         self._matrices(dt)
-        self._kf.predict(u=a.reshape(3, 1), B=self._B, F=self._F, Q=self._Q)
+        # filterpy's KalmanFilter.predict(u, B, F, Q), its arithmetic in its order (alpha 1: the product by 1.0 is
+        # exact), without its prior copies nobody reads: ~3x cheaper at 50 Hz
+        kf, F = self._kf, self._F
+        kf.x = dot(F, kf.x) + dot(self._B, a.reshape(3, 1))
+        kf.P = dot(dot(F, kf.P), F.T) + self._Q
 
     def update(self, position: np.ndarray, velocity: np.ndarray | None = None) -> bool:
         """Correct with a position (and optionally velocity) measurement; False if it was dropped.
@@ -163,6 +169,19 @@ class ChaserFilter:
                 self.monitor.recovered()
                 self.counters.reinitialised += 1
             return False
-        self._kf.update(zz, R=R, H=H)
+        self._kf_update(zz, R, H)
         self.counters.updates += 1
         return True
+
+    def _kf_update(self, z: np.ndarray, R: np.ndarray, H: np.ndarray) -> None:
+        """filterpy's KalmanFilter.update(z, R, H) (Joseph form), its arithmetic in its order, without the deep
+        copy of z and the posterior copies nobody reads."""
+        kf = self._kf
+        x, P = kf.x, kf.P
+        y = z - dot(H, x)
+        PHT = dot(P, H.T)
+        S = dot(H, PHT) + R
+        K = dot(PHT, np.linalg.inv(S))
+        kf.x = x + dot(K, y)
+        I_KH = _I9 - dot(K, H)
+        kf.P = dot(dot(I_KH, P), I_KH.T) + dot(dot(K, R), K.T)
