@@ -466,3 +466,80 @@ def test_random_datagrams_never_break_the_link(link, autopilot):
     for item in items:
         if isinstance(item, LocalPosition):
             assert np.all(np.isfinite(item.position_enu)) and np.all(np.isfinite(item.velocity_enu))
+
+
+class _ChunkStream:
+    """A stream transport handing out pre-cut byte chunks (a frame may straddle two)."""
+
+    stream = True
+
+    def __init__(self, chunks: list[bytes]) -> None:
+        self.chunks, self.fixed_peer = list(chunks), None
+
+    def recv(self):
+        return (self.chunks.pop(0), "pipe") if self.chunks else None
+
+    def send(self, buf: bytes) -> bool:
+        return True
+
+    def close(self) -> None:
+        pass
+
+
+def _decoded(items) -> list:
+    out = []
+    for it in items:
+        if isinstance(it, LocalPosition):
+            out.append(("pos", it.time_boot_s, it.position_enu.tobytes(), it.velocity_enu.tobytes()))
+        elif isinstance(it, Attitude):
+            out.append(("att", it.time_boot_s, it.quaternion_enu_flu.tobytes(), it.body_rates_flu.tobytes()))
+        elif isinstance(it, VehicleStatus):
+            out.append(("status", it.custom_mode, it.armed))
+    return out
+
+
+def test_hand_decoded_telemetry_equals_pymavlink_on_good_bad_and_split_frames(monkeypatch):
+    """The link decodes its 50-100 Hz telemetry without pymavlink's parser; the result (values, order, counters)
+    must be what pymavlink gives, also for corrupt, truncated, foreign and zero-trimmed frames in a stream."""
+    import offboard.link.vehicle_link as vl
+
+    ap = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    other = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
+    q = quat_enu_flu_to_ned_frd(attitude_from_tilt(0.1, -0.2, 0.3))
+    frames = [
+        ap.heartbeat_encode(2, 12, 129, OFFBOARD, 4).pack(ap),
+        ap.local_position_ned_encode(1000, 1.5, -2.25, -3.0, 0.1, 0.2, 0.0).pack(ap),        # zero-trimmed payload
+        ap.attitude_quaternion_encode(1010, *q, 0.01, -0.02, 0.03, [0.0] * 4).pack(ap),
+        ap.attitude_encode(1020, 0.1, -0.2, 0.3, 0.0, 0.0, 0.0).pack(ap),
+        other.local_position_ned_encode(1030, 9.0, 9.0, 9.0, 0.0, 0.0, 0.0).pack(other),
+        ap.local_position_ned_encode(1040, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0).pack(ap),           # all-zero payload
+    ]
+    bad_crc = bytearray(ap.local_position_ned_encode(1050, 4.0, 5.0, 6.0, 0.0, 0.0, 0.0).pack(ap))
+    bad_crc[-1] ^= 0x5A
+    whole = b"".join(frames)
+    split = [whole[:7], whole[7:40], whole[40:41], whole[41:]]          # a stream cut inside frames
+    chunks = [whole, frames[1] + b"\x00junk" + bytes(bad_crc) + whole, bytes(bad_crc) + whole, *split, whole,
+              whole[:-3], whole]
+    def run():
+        link = VehicleLink("pipe:test", 255, 190, 1, wall_clock=lambda: 0.0, transport=_ChunkStream(chunks))
+        items = []
+        for _ in chunks:
+            items += link.poll()
+        return _decoded(items), vars(link.counters).copy(), dict(link.message_counts)
+
+    made = []
+
+    class Counted(vl._FastMessage):
+        __slots__ = ()
+
+        def __init__(self, *args) -> None:  # noqa: ANN002
+            made.append(args[0])
+            super().__init__(*args)
+
+    monkeypatch.setattr(vl, "_FastMessage", Counted)
+    fast = run()
+    monkeypatch.setattr(vl, "_FAST_SPECS", {})
+    slow = run()
+    assert fast == slow
+    assert len(made) >= 6 and {"LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "ATTITUDE"} <= set(made)
+    assert sum(1 for it in fast[0] if it[0] == "pos") >= 3 and fast[1]["rx_junk"] > 0

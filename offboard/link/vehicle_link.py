@@ -84,6 +84,46 @@ LINK_TIMEOUT_S = 2.0  # no heartbeat for this long = link lost
 _MAX_DATAGRAMS_PER_POLL = 2000  # bounds one poll's work even under a flood
 _STREAM_BUFFER_LIMIT = 4096  # a stream parser holding more than this without a frame is resynchronised
 
+
+class _FastMessage:
+    """The fields of one telemetry frame decoded without pymavlink (the few 50-100 Hz messages; see
+    ``_fast_split``): the attributes ``_decode`` reads, named as pymavlink names them."""
+
+    __slots__ = ("_type", "_src", "_comp", "__dict__")
+
+    def __init__(self, mtype: str, src: int, comp: int, fields: dict[str, object]) -> None:
+        self._type, self._src, self._comp = mtype, src, comp
+        self.__dict__ = fields
+
+    def get_type(self) -> str:
+        return self._type
+
+    def get_srcSystem(self) -> int:
+        return self._src
+
+    def get_srcComponent(self) -> int:
+        return self._comp
+
+
+def _fast_spec(cls: type) -> tuple[str, object, int, int, tuple[tuple[str, int], ...]]:
+    """(type name, struct unpacker, its size, crc_extra, (field, wire index) of each scalar field) of a pymavlink
+    message class: its payload layout, read from pymavlink's own tables (wire order = ``orders``)."""
+    lengths, wire = cls.lengths, []
+    for i, name in enumerate(cls.fieldnames):
+        order = cls.orders[i]
+        if lengths[order] == 1:
+            wire.append((name, sum(lengths[:order])))
+    return cls.msgname, cls.unpacker, cls.unpacker.size, cls.crc_extra, tuple(wire)
+
+
+# The telemetry that arrives at 50-100 Hz per vehicle: decoded by hand (pymavlink's byte-wise parser costs ~13 us
+# a frame); every other id, and anything not a clean unsigned frame, goes through pymavlink
+_FAST_SPECS = {cls.id: _fast_spec(cls) for cls in (mavlink2.MAVLink_local_position_ned_message,
+                                                   mavlink2.MAVLink_attitude_quaternion_message,
+                                                   mavlink2.MAVLink_attitude_message)}
+_V2_MARKER = mavlink2.PROTOCOL_MARKER_V2
+_x25crc = mavlink2.x25crc
+
 # MAVLink enums used here: the names of pymavlink's dialect (common.xml), not copies of their numbers
 MAV_TYPE_ONBOARD_CONTROLLER = mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
 MAV_AUTOPILOT_INVALID = mavlink2.MAV_AUTOPILOT_INVALID
@@ -311,13 +351,53 @@ class VehicleLink:
             out.append(LinkEvent(connected, self._wall()))
         return out
 
-    def _handle_datagram(self, data: bytes, addr: tuple[str, int], out: list[object]) -> None:
+    def _parse(self, data: bytes | bytearray) -> list:
         try:
-            msgs = self._mav.parse_buffer(data) or []
+            return self._mav.parse_buffer(data) or []
         except Exception as exc:  # pymavlink raising on something robust parsing missed: still only junk
             log.debug("MAVLink parse error: %s", exc)
-            msgs = []
             self.counters.rx_junk += 1
+            return []
+
+    def _fast_split(self, data: bytes) -> list:
+        """The messages of ``data`` in order: whole unsigned MAVLink 2 frames of the hot telemetry ids decoded
+        here (length and CRC checked as pymavlink checks them, the payload zero-extended as it does), every other
+        whole frame through pymavlink one by one; from the first byte that is not the start of a good whole frame
+        (junk, bad CRC, signed, truncated) the rest goes to pymavlink as before, so it keeps its robust parsing."""
+        msgs: list = []
+        i, n = 0, len(data)
+        while n - i >= 12 and data[i] == _V2_MARKER and data[i + 2] == 0:
+            plen = data[i + 1]
+            end = i + 12 + plen
+            if end > n:
+                break
+            spec = _FAST_SPECS.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+            if spec is None:
+                msgs.extend(self._parse(data[i:end]))
+                i = end
+                continue
+            mtype, unpacker, size, crc_extra, wire = spec
+            if plen > size:
+                break
+            crc = _x25crc(data[i + 1:end - 2])
+            crc.accumulate(bytes((crc_extra,)))
+            if crc.crc != data[end - 2] | (data[end - 1] << 8):
+                break
+            payload = data[i + 10:end - 2]
+            if plen < size:
+                payload += bytes(size - plen)
+            t = unpacker.unpack(payload)
+            msgs.append(_FastMessage(mtype, data[i + 5], data[i + 6], {name: t[k] for name, k in wire}))
+            i = end
+        if i < n:
+            msgs.extend(self._parse(data[i:] if i else data))
+        return msgs
+
+    def _handle_datagram(self, data: bytes, addr: tuple[str, int], out: list[object]) -> None:
+        if self._mav.signing.secret_key is None and self._mav.buf_len() == 0:
+            msgs = self._fast_split(bytes(data))
+        else:
+            msgs = self._parse(data)
         if self._mav.buf_len() > (_STREAM_BUFFER_LIMIT if self._stream else 0):
             # A UDP datagram carries whole frames; leftover bytes are a truncated frame. Drop them so they
             # cannot be glued to the next datagram. (A stream keeps a partial frame for the next read.)
