@@ -238,3 +238,22 @@ def test_per_sample_rotations_are_bit_identical_to_scipy_rotation():
         d = F._rotation(q).apply(F._E3)
         assert F.thrust_accel_world(q, 9.5).tobytes() == (d * 9.5).tobytes()
         assert F.tilt_from_attitude(q) == (math.atan2(-d[1], d[2]), math.atan2(d[0], math.hypot(d[1], d[2])))
+
+
+def test_single_rotations_equal_scipys_rotation_bit_for_bit():
+    """The one-quaternion paths (each telemetry sample, setpoint and detection) skip Rotation's dispatch; the
+    numbers must stay what Rotation gives, to the bit."""
+    from scipy.spatial.transform import Rotation
+
+    from offboard.link.frames import quat_rotate, thrust_accel_world
+
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        q = rng.standard_normal(4)
+        v = 10.0 * rng.standard_normal(3)
+        ref = Rotation.from_quat(q[[1, 2, 3, 0]])
+        assert quat_rotate(q, v).tobytes() == ref.apply(v).tobytes()
+        assert thrust_accel_world(q, 9.0).tobytes() == (ref.apply(np.array([0.0, 0.0, 1.0])) * 9.0).tobytes()
+    vs = rng.standard_normal((5, 3))
+    q = rng.standard_normal(4)
+    assert quat_rotate(q, vs).tobytes() == Rotation.from_quat(q[[1, 2, 3, 0]]).apply(vs).tobytes()

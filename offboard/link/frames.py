@@ -131,7 +131,10 @@ def quat_from_matrix(m: np.ndarray) -> np.ndarray:
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vector(s) v by unit quaternion q (v' = R(q) v)."""
-    return _rotation(q).apply(np.asarray(v, dtype=float))
+    v = np.asarray(v, dtype=float)
+    if v.shape == (3,):
+        return _rotate_one(q, v)    # one rotation, one vector (each detection): Rotation's kernels, undispatched
+    return _rotation(q).apply(v)
 
 
 # The per-message conversions of one quaternion run on Python floats: the same products and sums as
