@@ -543,3 +543,31 @@ def test_hand_decoded_telemetry_equals_pymavlink_on_good_bad_and_split_frames(mo
     assert fast == slow
     assert len(made) >= 6 and {"LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "ATTITUDE"} <= set(made)
     assert sum(1 for it in fast[0] if it[0] == "pos") >= 3 and fast[1]["rx_junk"] > 0
+
+
+def test_decoded_records_are_the_numpy_conversions_bit_for_bit_and_read_only():
+    """The link builds its 50-100 Hz records on Python floats; they must equal the frames module's numpy
+    conversions to the bit (signed zeros included) and stay read-only like records built the usual way."""
+    from offboard.link.frames import frd_to_flu, ned_to_enu, quat_from_euler_zyx, quat_ned_frd_to_enu_flu
+
+    ap = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    q = quat_enu_flu_to_ned_frd(attitude_from_tilt(0.3, -0.1, 2.0))
+    frames = [ap.local_position_ned_encode(1000, 1.25, -0.0, 3.5, 0.0, -0.2, -0.0).pack(ap),
+              ap.attitude_quaternion_encode(1010, *q, 0.0, -0.02, 0.3, [0.0] * 4).pack(ap),
+              ap.attitude_encode(1020, 0.1, -0.2, 3.0, -0.0, 0.5, 0.0).pack(ap)]
+    link = VehicleLink("pipe:test", 255, 190, 1, wall_clock=lambda: 0.0, transport=_ChunkStream([b"".join(frames)]))
+    pos, att_q, att_e = link.poll()
+    parser = mavlink2.MAVLink(None)
+    lp, aq, ae = parser.parse_buffer(b"".join(frames))
+    f32 = lambda *v: np.array(v, dtype=np.float32).astype(float)  # noqa: E731 - the wire's float32 values
+    assert pos.position_enu.tobytes() == ned_to_enu(f32(lp.x, lp.y, lp.z)).tobytes()
+    assert pos.velocity_enu.tobytes() == ned_to_enu(f32(lp.vx, lp.vy, lp.vz)).tobytes()
+    assert att_q.quaternion_enu_flu.tobytes() == quat_ned_frd_to_enu_flu(f32(aq.q1, aq.q2, aq.q3, aq.q4)).tobytes()
+    assert att_q.body_rates_flu.tobytes() == frd_to_flu(f32(aq.rollspeed, aq.pitchspeed, aq.yawspeed)).tobytes()
+    q_ned = quat_from_euler_zyx(ae.roll, ae.pitch, ae.yaw)
+    assert att_e.quaternion_enu_flu.tobytes() == quat_ned_frd_to_enu_flu(q_ned).tobytes()
+    assert att_e.body_rates_flu.tobytes() == frd_to_flu(f32(ae.rollspeed, ae.pitchspeed, ae.yawspeed)).tobytes()
+    for arr in (pos.position_enu, pos.velocity_enu, att_q.quaternion_enu_flu, att_e.body_rates_flu):
+        assert arr.dtype == float and not arr.flags.writeable
+    with pytest.raises(Exception):
+        pos.time_boot_s = 0.0

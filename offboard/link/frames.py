@@ -153,11 +153,15 @@ def _qmul(a, b) -> tuple[float, float, float, float]:
             aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
-def _canonical4(q) -> np.ndarray:
+def _canonical4_floats(q) -> tuple[float, float, float, float]:
     w, x, y, z = q
     n = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
-    return np.array((-w, -x, -y, -z) if w < 0.0 else (w, x, y, z))
+    return (-w, -x, -y, -z) if w < 0.0 else (w, x, y, z)
+
+
+def _canonical4(q) -> np.ndarray:
+    return np.array(_canonical4_floats(q))
 
 
 def _single(q) -> list[float] | None:
@@ -174,21 +178,31 @@ def quat_enu_flu_to_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
     return quat_canonical(quat_multiply(quat_multiply(Q_NED_ENU, q_enu_flu), Q_FLU_FRD))
 
 
+def quat_ned_frd_to_enu_flu_floats(q_ned_frd) -> tuple[float, float, float, float]:
+    """:func:`quat_ned_frd_to_enu_flu` of one quaternion given as four floats, as four floats (the link's decode)."""
+    return _canonical4_floats(_qmul(_qmul(_Q_NED_ENU_CONJ_T, q_ned_frd), _Q_FLU_FRD_CONJ_T))
+
+
 def quat_ned_frd_to_enu_flu(q_ned_frd: np.ndarray) -> np.ndarray:
     """Attitude NED/FRD -> ENU/FLU; both fixed rotations are their own inverses (180 deg turns)."""
     one = _single(q_ned_frd)
     if one is not None:
-        return _canonical4(_qmul(_qmul(_Q_NED_ENU_CONJ_T, one), _Q_FLU_FRD_CONJ_T))
+        return np.array(quat_ned_frd_to_enu_flu_floats(one))
     return quat_canonical(quat_multiply(quat_multiply(quat_conjugate(Q_NED_ENU), q_ned_frd), quat_conjugate(Q_FLU_FRD)))
+
+
+def quat_from_euler_zyx_floats(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """:func:`quat_from_euler_zyx` as four floats (the link's decode)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return _canonical4_floats((cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                               cr * cp * sy - sr * sp * cy))
 
 
 def quat_from_euler_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Aerospace Z-Y-X Euler angles (as MAVLink ATTITUDE reports them in NED/FRD) -> quaternion."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return _canonical4((cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                        cr * cp * sy - sr * sp * cy))
+    return np.array(quat_from_euler_zyx_floats(roll, pitch, yaw))
 
 
 def euler_zyx_from_quat(q: np.ndarray) -> tuple[float, float, float]:

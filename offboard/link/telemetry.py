@@ -18,6 +18,22 @@ def _frozen_array(obj: object, name: str, size: int) -> None:
     object.__setattr__(obj, name, arr)
 
 
+def _frozen(values: tuple[float, ...]) -> np.ndarray:
+    arr = np.array(values, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+def _of_floats(cls: type, time_boot_s: float, a: tuple[float, ...], b: tuple[float, ...]):  # noqa: ANN202
+    """An instance of the frozen telemetry record ``cls`` from Python floats: the read-only arrays its
+    ``__post_init__`` would make of them, without the dataclass machinery (the link's 50-100 Hz decode)."""
+    obj = object.__new__(cls)
+    names = cls.__dataclass_fields__
+    first, second, third = names
+    obj.__dict__.update({first: time_boot_s, second: _frozen(a), third: _frozen(b)})
+    return obj
+
+
 @dataclass(frozen=True, eq=False)
 class LocalPosition:
     """LOCAL_POSITION_NED converted to ENU."""
@@ -29,6 +45,11 @@ class LocalPosition:
     def __post_init__(self) -> None:
         _frozen_array(self, "position_enu", 3)
         _frozen_array(self, "velocity_enu", 3)
+
+    @classmethod
+    def of_floats(cls, time_boot_s: float, position: tuple[float, float, float],
+                  velocity: tuple[float, float, float]) -> "LocalPosition":
+        return _of_floats(cls, time_boot_s, position, velocity)
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +63,11 @@ class Attitude:
     def __post_init__(self) -> None:
         _frozen_array(self, "quaternion_enu_flu", 4)
         _frozen_array(self, "body_rates_flu", 3)
+
+    @classmethod
+    def of_floats(cls, time_boot_s: float, quaternion: tuple[float, float, float, float],
+                  body_rates: tuple[float, float, float]) -> "Attitude":
+        return _of_floats(cls, time_boot_s, quaternion, body_rates)
 
 
 @dataclass(frozen=True)

@@ -51,8 +51,9 @@ from offboard.link.frames import (  # noqa: E402
     frd_to_flu,
     ned_to_enu,
     quat_enu_flu_to_ned_frd,
-    quat_from_euler_zyx,
+    quat_from_euler_zyx_floats,
     quat_ned_frd_to_enu_flu,
+    quat_ned_frd_to_enu_flu_floats,
 )
 from offboard.link.transport import Endpoint, UdpTransport, open_transport, parse_connection  # noqa: E402
 from offboard.link.telemetry import (  # noqa: E402  (re-exported: consumers import them from here or telemetry)
@@ -450,32 +451,35 @@ class VehicleLink:
 
     def _decode(self, msg: object, mtype: str) -> object | None:
         now = self._wall()
+        # The 50-100 Hz records on Python floats: ned_to_enu is (y, x, -z) and frd_to_flu (x, -y, -z) (their
+        # products by +-1 are exact), the same numbers without numpy's per-call cost
+        isfinite = math.isfinite
         if mtype == "LOCAL_POSITION_NED":
-            pos = (msg.x, msg.y, msg.z)
-            vel = (msg.vx, msg.vy, msg.vz)
-            if not all(math.isfinite(v) for v in pos + vel):
+            x, y, z, vx, vy, vz = msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz
+            if not (isfinite(x) and isfinite(y) and isfinite(z) and isfinite(vx) and isfinite(vy) and isfinite(vz)):
                 self.counters.rx_dropped_nan += 1
                 return None
             t = self._vehicle_time(msg.time_boot_ms)
-            return LocalPosition(t, ned_to_enu(np.array(pos)), ned_to_enu(np.array(vel)))
+            return LocalPosition.of_floats(t, (y, x, -z), (vy, vx, -vz))
         if mtype == "ATTITUDE_QUATERNION":
-            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)
-            rates = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
-            if not (np.isfinite(q).all() and np.isfinite(rates).all()):
+            q = (msg.q1, msg.q2, msg.q3, msg.q4)
+            p, r, yw = msg.rollspeed, msg.pitchspeed, msg.yawspeed
+            if not (all(isfinite(v) for v in q) and isfinite(p) and isfinite(r) and isfinite(yw)):
                 self.counters.rx_dropped_nan += 1
                 return None
-            if abs(math.sqrt(q.dot(q)) - 1.0) > UNIT_QUATERNION_TOLERANCE:   # np.linalg.norm(q), undispatched
-                raise ValueError(f"quaternion norm {np.linalg.norm(q):.4f}")
+            qa = np.array(q, dtype=float)
+            if abs(math.sqrt(qa.dot(qa)) - 1.0) > UNIT_QUATERNION_TOLERANCE:   # np.linalg.norm(q), undispatched
+                raise ValueError(f"quaternion norm {np.linalg.norm(qa):.4f}")
             t = self._vehicle_time(msg.time_boot_ms)
-            return Attitude(t, quat_ned_frd_to_enu_flu(q), frd_to_flu(rates))
+            return Attitude.of_floats(t, quat_ned_frd_to_enu_flu_floats(q), (p, -r, -yw))
         if mtype == "ATTITUDE":
             vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-            if not all(math.isfinite(v) for v in vals):
+            if not all(isfinite(v) for v in vals):
                 self.counters.rx_dropped_nan += 1
                 return None
             t = self._vehicle_time(msg.time_boot_ms)
-            q_ned = quat_from_euler_zyx(msg.roll, msg.pitch, msg.yaw)
-            return Attitude(t, quat_ned_frd_to_enu_flu(q_ned), frd_to_flu(np.array(vals[3:])))
+            q_ned = quat_from_euler_zyx_floats(msg.roll, msg.pitch, msg.yaw)
+            return Attitude.of_floats(t, quat_ned_frd_to_enu_flu_floats(q_ned), (vals[3], -vals[4], -vals[5]))
         if mtype == "HEARTBEAT":
             if msg.type == MAV_TYPE_ONBOARD_CONTROLLER:  # another companion using the autopilot's ids: not it
                 raise ValueError("heartbeat from an onboard controller")
