@@ -223,6 +223,11 @@ class ProximityAero:
                                            w.spread_rate)
         return WashAt(speeds[:N_ROTORS], speeds[N_ROTORS], direction)
 
+    def ground_zone(self, name: str) -> float:
+        """Height below which ``thrust_factors`` computes ground effect (+inf when ground effect is off): with no
+        wash, above it the factors are None."""
+        return self._ground_zone[name] if self.ground.enabled else math.inf
+
     def thrust_factors(self, name: str, p, q, thrusts: Sequence[float], wash: WashAt | None) -> list[float] | None:
         """Per-rotor factors on the commanded thrusts (wash loss x ground effect), None when all are 1."""
         factors = None

@@ -159,21 +159,30 @@ class World:
             self._proximity()
         for kb in self._kinematic:
             kb.step(wx, wy, wz)
-        for rb in self._rigid:
+        rigid = self._rigid
+        for rb in rigid:
             rb.actuate(wx, wy, wz)
-        self.physics.step()
+        ph = self.physics
+        ph.step()
         self._steps += 1
         self.time_s = self._steps * self.dt
-        self._read_state()
+        # _read_state, inlined (the 1 kHz loop)
+        qpos, qvel, forces = ph.qpos.tolist(), ph.qvel.tolist(), ph.actuator_force.tolist()
+        for body in rigid:
+            body.read(qpos, qvel, forces)
         self._after_step()
         if self._steps % self._log_every == 0:
             self._sample_truth()
 
     def _factors_for(self, name: str, body: RigidBody):
         aero = self.aero
+        ground_zone = aero.ground_zone(name)
 
         def factors(thrusts):
-            return aero.thrust_factors(name, body.p, body.q, thrusts, aero.last_wash[name])
+            wash = aero.last_wash[name]
+            if wash is None and body.p[2] >= ground_zone:
+                return None             # what thrust_factors returns there (no wash, above its ground zone)
+            return aero.thrust_factors(name, body.p, body.q, thrusts, wash)
         return factors
 
     def _proximity(self) -> None:
@@ -181,19 +190,25 @@ class World:
         aero = self.aero
         c, tg = self._chaser, self._target
         if self._capture.captured or not aero.wake.enabled:
-            washes = {"chaser": None, "target": None}
             if self._no_wash_set:
                 return          # nothing changed since the last step: no wash, no push, no extra acceleration
+            washes = {"chaser": None, "target": None}
         else:
-            washes = {
-                "target": aero.interaction("target", tg.p, tg.q, "chaser", c.p, c.q, c.rotor_forces()),
-                "chaser": aero.interaction("chaser", c.p, c.q, "target", tg.p, tg.q, tg.rotor_forces()),
-            }
+            # only the lower vehicle can be in the other's wash: interaction() is None for the upper one (its
+            # height difference, -dz exactly, is <= 0), so it is not called (both are with a NaN height)
+            dz = c.p[2] - tg.p[2]
+            on_target = None if dz <= 0.0 else aero.interaction("target", tg.p, tg.q, "chaser", c.p, c.q,
+                                                                c.rotor_forces())
+            on_chaser = None if dz >= 0.0 else aero.interaction("chaser", c.p, c.q, "target", tg.p, tg.q,
+                                                                tg.rotor_forces())
+            if on_target is None and on_chaser is None and self._no_wash_set:
+                return
+            washes = {"target": on_target, "chaser": on_chaser}
         aero.last_wash = washes
         self._no_wash_set = washes["chaser"] is None and washes["target"] is None
         for name, body in self._named_bodies:
             wash = washes[name]
-            push = aero.push(name, wash)
+            push = None if wash is None else aero.push(name, wash)
             if isinstance(body, RigidBody):
                 body.extra_force = push
             else:
