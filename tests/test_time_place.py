@@ -247,3 +247,19 @@ def test_time_base_takes_on_a_clock_that_drifts_past_the_threshold_before_its_ra
         tb.on_system_time(int((utc0 + 1.04 * k) * 1e6), 10.0 + k)
     assert tb.counters.steps_adopted == 1 and tb.rate == pytest.approx(0.04, abs=1e-3)
     assert tb.utc_from_boot(39.5) == pytest.approx(utc0 + 1.04 * 29.5, abs=0.005)
+
+
+def test_sitl_geodetic_conversion_equals_pymap3d_bit_for_bit():
+    """The SITL's GLOBAL_POSITION_INT / GPS_RAW_INT position goes through its own copy of pymap3d's
+    ecef2geodetic (without pymap3d's per-call overhead): the same numbers to the bit, also at the poles."""
+    import pymap3d
+
+    from sitl.wire.time_place import _ecef2geodetic_wgs84
+
+    rng = np.random.default_rng(5)
+    points = [pymap3d.geodetic2ecef(rng.uniform(-89.9, 89.9), rng.uniform(-180, 180), rng.uniform(-100, 3000))
+              for _ in range(3000)]
+    points += [(0.0, 0.0, 6356752.3), (0.0, 0.0, -6356752.3), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)]
+    for p in points:
+        got, want = _ecef2geodetic_wgs84(*p), pymap3d.ecef2geodetic(*p)
+        assert [np.float64(v).tobytes() for v in got] == [np.float64(v).tobytes() for v in want], p

@@ -10,14 +10,50 @@ Simulated UTC is an epoch plus simulation time (so speed factors still work), wi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
-from pymap3d.mathfun import cos, radians, sin
+from pymap3d.ellipsoid import Ellipsoid
+from pymap3d.mathfun import atan, atan2, cos, degrees, hypot, radians, sin, sqrt, tan
 
 __all__ = ["GeodeticPoint", "UtcStep", "VehicleTimePlace"]
 
+
+
+_WGS84 = Ellipsoid.from_name("wgs84")
+_A, _B = _WGS84.semimajor_axis, _WGS84.semiminor_axis
+_E = sqrt(_A**2 - _B**2)
+_LIM_PI2 = math.pi / 2 - np.finfo(np.float64).eps
+
+
+def _ecef2geodetic_wgs84(x: float, y: float, z: float):  # noqa: ANN202 - numpy float64 (lat_deg, lon_deg, alt_m)
+    """``pymap3d.ecef2geodetic(x, y, z)`` (WGS84, degrees): its expressions on the same numpy 0-d arrays, without
+    its per-call ellipsoid lookup, ``isclose`` and masked assignment (~0.1 ms of the ~0.11 ms a call); the
+    degenerate cases it masks (on the axis, at the centre) go to pymap3d itself. Bit-identical
+    (tests/test_time_place.py checks)."""
+    x, y, z = np.asarray(x), np.asarray(y), np.asarray(z)
+    r = sqrt(x**2 + y**2 + z**2)
+    E = _E
+    u = sqrt(0.5 * (r**2 - E**2) + 0.5 * hypot(r**2 - E**2, 2 * E * z))   # eqn. 4a
+    hxy = hypot(x, y)
+    if not (abs(u) > 1e-8 and abs(hxy) > 1e-8):   # np.isclose(., 0) of either: pymap3d's special cases
+        return pymap3d.ecef2geodetic(x, y, z)
+    huE = hypot(u, E)
+    beta = atan(huE / u * z / hxy)                                          # eqn. 4b
+    beta = beta + ((_B * u - _A * huE + E**2) * sin(beta)) / (_A * huE * 1 / cos(beta) - E**2 * cos(beta))
+    lat = atan(_A / _B * tan(beta))
+    lat = np.where(beta >= _LIM_PI2, math.pi / 2, lat)
+    lat = np.where(beta <= -_LIM_PI2, -math.pi / 2, lat)
+    lon = atan2(y, x)
+    cos_beta = cos(beta)
+    cos_beta = np.where(beta >= _LIM_PI2, 0, cos_beta)
+    cos_beta = np.where(beta <= -_LIM_PI2, 0, cos_beta)
+    alt = hypot(z - _B * sin(beta), hxy - _A * cos_beta)                   # eqn. 7
+    if x**2 / _A**2 + y**2 / _A**2 + z**2 / _B**2 < 1:                    # inside the ellipsoid
+        alt = -alt
+    return degrees(lat), degrees(lon), alt
 
 @dataclass(frozen=True)
 class GeodeticPoint:
@@ -139,7 +175,7 @@ class VehicleTimePlace:
     def _geodetic(self, enu: np.ndarray) -> GeodeticPoint:
         # pymap3d.enu2geodetic about the mission origin: enu2ecef (cached frame), then ecef2geodetic
         x, y, z = self._mission_frame.enu_to_ecef(float(enu[0]), float(enu[1]), float(enu[2]))
-        lat, lon, alt = pymap3d.ecef2geodetic(x, y, z)
+        lat, lon, alt = _ecef2geodetic_wgs84(x, y, z)
         return GeodeticPoint(float(lat), float(lon), float(alt))
 
     def local_ned(self, position_world: np.ndarray, velocity_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
