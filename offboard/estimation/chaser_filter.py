@@ -62,6 +62,7 @@ class ChaserFilter:
         self.counters = FilterCounters()
         self.initialised = False
         self._cached_dt: float | None = None
+        self._by_dt: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._F = np.eye(9)
         self._B = np.zeros((9, 3))
         self._Q = np.zeros((9, 9))
@@ -109,10 +110,19 @@ class ChaserFilter:
     def _matrices(self, dt: float) -> None:
         if dt == self._cached_dt:
             return
-        h = 0.5 * dt * dt
-        self._F = np.block([[_I3, dt * _I3, h * _I3], [_Z3, _I3, dt * _I3], [_Z3, _Z3, _I3]])
-        self._B = np.vstack([h * _I3, dt * _I3, _Z3])
-        self._Q = np.diag(self._q_diag * dt)
+        # the telemetry's millisecond stamps give a few distinct steps (19, 20, 21 ms ...): each one's matrices
+        # are built once (a pure function of dt; the cache is bounded)
+        cached = self._by_dt.get(dt)
+        if cached is None:
+            h = 0.5 * dt * dt
+            cached = (np.block([[_I3, dt * _I3, h * _I3], [_Z3, _I3, dt * _I3], [_Z3, _Z3, _I3]]),
+                      np.vstack([h * _I3, dt * _I3, _Z3]), np.diag(self._q_diag * dt))
+            for m in cached:
+                m.setflags(write=False)         # shared by every step of this dt
+            if len(self._by_dt) >= 64:
+                self._by_dt.clear()
+            self._by_dt[dt] = cached
+        self._F, self._B, self._Q = cached
         self._cached_dt = dt
 
     def predict(self, dt: float, accel_world: np.ndarray) -> None:
