@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from dockconfig.loader import merge
+from experiments.blas_threads import limit_blas_threads
 from offboard.app.companion import ChaserCompanion
 from offboard.config import OffboardConfig, load_offboard_config
 from offboard.app.mission import MissionPhase
@@ -107,6 +108,7 @@ class LockstepTrial:
         startup_limit_s: float = 10.0,
         sitl_overrides: dict[str, Any] | None = None,
     ) -> None:
+        limit_blas_threads(1)   # this process's BLAS: one thread (experiments/blas_threads.py says why)
         self.seed = seed
         self.run_dir = run_dir
         self.step_s = step_s
