@@ -57,6 +57,8 @@ class ChaserFilter:
         self._kf = KalmanFilter(dim_x=9, dim_z=3)
         self._kf.H = _H.copy()
         self._kf.R = _I3 * self._r
+        self._R_pv = np.diag([self._r] * 3 + [self._r_v] * 3)   # with a velocity measurement (read-only, shared)
+        self._R_pv.setflags(write=False)
         self._gating = gating
         self.monitor = NisMonitor(3, gating)
         self.counters = FilterCounters()
@@ -165,7 +167,7 @@ class ChaserFilter:
         if v is None:
             H, zz, R = _H, z.reshape(3, 1), self._kf.R
         else:
-            H, zz, R = _H_PV, np.concatenate([z, v]).reshape(6, 1), np.diag([self._r] * 3 + [self._r_v] * 3)
+            H, zz, R = _H_PV, np.concatenate([z, v]).reshape(6, 1), self._R_pv
         # Gate on the position innovation only: the monitor's chi-square has 3 degrees of freedom.
         y = z.reshape(3, 1) - self._kf.x[0:3]
         s = self._kf.P[0:3, 0:3] + self._kf.R
