@@ -18,6 +18,7 @@ import logging
 import math
 
 import numpy as np
+from numpy import dot
 from filterpy.kalman import KalmanFilter
 
 from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonitor, velocity_noise as _velocity_noise
@@ -25,6 +26,7 @@ from offboard.estimation.gating import FilterCounters, GatingSettings, NisMonito
 log = logging.getLogger(__name__)
 
 _I3 = np.eye(3)
+_I9 = np.eye(9)
 _Z3 = np.zeros((3, 3))
 _H = np.hstack([_I3, _Z3, _Z3])
 _H_PV = np.vstack([np.hstack([_I3, _Z3, _Z3]), np.hstack([_Z3, _I3, _Z3])])
@@ -55,11 +57,14 @@ class ChaserFilter:
         self._kf = KalmanFilter(dim_x=9, dim_z=3)
         self._kf.H = _H.copy()
         self._kf.R = _I3 * self._r
+        self._R_pv = np.diag([self._r] * 3 + [self._r_v] * 3)   # with a velocity measurement (read-only, shared)
+        self._R_pv.setflags(write=False)
         self._gating = gating
         self.monitor = NisMonitor(3, gating)
         self.counters = FilterCounters()
         self.initialised = False
         self._cached_dt: float | None = None
+        self._by_dt: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._F = np.eye(9)
         self._B = np.zeros((9, 3))
         self._Q = np.zeros((9, 9))
@@ -107,10 +112,19 @@ class ChaserFilter:
     def _matrices(self, dt: float) -> None:
         if dt == self._cached_dt:
             return
-        h = 0.5 * dt * dt
-        self._F = np.block([[_I3, dt * _I3, h * _I3], [_Z3, _I3, dt * _I3], [_Z3, _Z3, _I3]])
-        self._B = np.vstack([h * _I3, dt * _I3, _Z3])
-        self._Q = np.diag(self._q_diag * dt)
+        # the telemetry's millisecond stamps give a few distinct steps (19, 20, 21 ms ...): each one's matrices
+        # are built once (a pure function of dt; the cache is bounded)
+        cached = self._by_dt.get(dt)
+        if cached is None:
+            h = 0.5 * dt * dt
+            cached = (np.block([[_I3, dt * _I3, h * _I3], [_Z3, _I3, dt * _I3], [_Z3, _Z3, _I3]]),
+                      np.vstack([h * _I3, dt * _I3, _Z3]), np.diag(self._q_diag * dt))
+            for m in cached:
+                m.setflags(write=False)         # shared by every step of this dt
+            if len(self._by_dt) >= 64:
+                self._by_dt.clear()
+            self._by_dt[dt] = cached
+        self._F, self._B, self._Q = cached
         self._cached_dt = dt
 
     def predict(self, dt: float, accel_world: np.ndarray) -> None:
@@ -128,7 +142,11 @@ class ChaserFilter:
         if dt == 0.0 or not self.initialised:
             return
         self._matrices(dt)
-        self._kf.predict(u=a.reshape(3, 1), B=self._B, F=self._F, Q=self._Q)
+        # filterpy's KalmanFilter.predict(u, B, F, Q), its arithmetic in its order (alpha 1: the product by 1.0 is
+        # exact), without its prior copies nobody reads: ~3x cheaper at 50 Hz
+        kf, F = self._kf, self._F
+        kf.x = dot(F, kf.x) + dot(self._B, a.reshape(3, 1))
+        kf.P = dot(dot(F, kf.P), F.T) + self._Q
 
     def update(self, position: np.ndarray, velocity: np.ndarray | None = None) -> bool:
         """Correct with a position (and optionally velocity) measurement; False if it was dropped.
@@ -149,7 +167,7 @@ class ChaserFilter:
         if v is None:
             H, zz, R = _H, z.reshape(3, 1), self._kf.R
         else:
-            H, zz, R = _H_PV, np.concatenate([z, v]).reshape(6, 1), np.diag([self._r] * 3 + [self._r_v] * 3)
+            H, zz, R = _H_PV, np.concatenate([z, v]).reshape(6, 1), self._R_pv
         # Gate on the position innovation only: the monitor's chi-square has 3 degrees of freedom.
         y = z.reshape(3, 1) - self._kf.x[0:3]
         s = self._kf.P[0:3, 0:3] + self._kf.R
@@ -163,6 +181,19 @@ class ChaserFilter:
                 self.monitor.recovered()
                 self.counters.reinitialised += 1
             return False
-        self._kf.update(zz, R=R, H=H)
+        self._kf_update(zz, R, H)
         self.counters.updates += 1
         return True
+
+    def _kf_update(self, z: np.ndarray, R: np.ndarray, H: np.ndarray) -> None:
+        """filterpy's KalmanFilter.update(z, R, H) (Joseph form), its arithmetic in its order, without the deep
+        copy of z and the posterior copies nobody reads."""
+        kf = self._kf
+        x, P = kf.x, kf.P
+        y = z - dot(H, x)
+        PHT = dot(P, H.T)
+        S = dot(H, PHT) + R
+        K = dot(PHT, np.linalg.inv(S))
+        kf.x = x + dot(K, y)
+        I_KH = _I9 - dot(K, H)
+        kf.P = dot(dot(I_KH, P), I_KH.T) + dot(dot(K, R), K.T)
