@@ -506,21 +506,23 @@ time 4.50-5.25 s (the disturbance state w absorbs the thrust and mass errors: it
 through drag). The realistic world is where it fails: turbulence, the wash, a flying target and sensor errors
 (campaign "realistic" before the switches below: moderate turbulence with the wash on, static target 9/10 with
 25.75 / 79.16 deg mean / max peak cone violation, constant-velocity target 10/10 with 43.04 / 105.19 deg and 9
-collisions; 37 collisions in its 90 trials). Six planner and estimator switches and a relative sensor (10), all
-off in `configs/paper.toml` and on in `configs/realistic.toml`; `configs/campaigns/realistic_ablation.toml` turns
+collisions; 37 collisions in its 90 trials). Six planner and estimator switches, a relative sensor (10), a turning
+target prediction (11) and a velocity-bias state in the relative track (12), all off in `configs/paper.toml` and on
+in `configs/realistic.toml`; `configs/campaigns/realistic_ablation.toml` turns
 each off alone on the moderate, wash-on static and constant-velocity cases (below, "off:" docked, peak cone
-violation mean / max, static then constant-velocity, measured with the docking camera on; all on: 10/10, 0.73 /
-7.30 deg and 10/10, 0.00 / 0.00 deg; the planner before them all: 10/10, 24.21 / 77.53 deg, 3 collisions and
+violation mean / max, static then constant-velocity, measured with all the others on; all on: 10/10, 1.38 /
+13.83 deg and 10/10, 0.00 / 0.00 deg; the planner before them all: 10/10, 24.21 / 77.53 deg, 3 collisions and
 10/10, 57.56 / 105.18 deg, 11 collisions). No tolerance changed (eps_p, eps_v, the cone and the margins are the
-configured ones). Since the camera, three of the switches are no longer a gain on these seeds: without the capture
-hold (5) the static case is better and the constant-velocity one worse; without latency compensation (7) or the
-standoff dwell (8) both cases are as good or better. Each difference is one or two trials; they are kept on for
-the reasons given and not claimed as gains.
+configured ones). On these seeds several switches are no longer a clear gain: without the capture hold (5) the
+static case's maximum is lower and the constant-velocity case worse; without the standoff dwell (8) or the
+hover-thrust estimate (9) both cases are about as good; without the velocity-bias state (12) both are better here
+(and the same over seeds 1-20). Each difference is one or two trials, and over seeds 1-20 about one trial in ten of
+every variant crosses the cone by more than 2 deg; they are kept on for the reasons given and not claimed as gains.
 
 4. **Chaser disturbance process noise 5.0 instead of Table I's 0.5** (`estimator.chaser_process_cov`, realistic
    only). Moderate Dryden turbulence (sigma_u 3 m/s at 10 ft) plus gusts moves the disturbance acceleration far
    faster than the paper's random walk; with Table I's value the filter's w lags each gust and the chaser is
-   pushed off the docking axis in the last decimetres (off: 10/10, 11.64 / 42.62 deg and 10/10, 4.05 / 30.25 deg).
+   pushed off the docking axis in the last decimetres (off: 10/10, 15.46 / 94.91 deg and 10/10, 8.39 / 38.63 deg).
    20 was noisier and docked 9/10 in both cases (a probe, not in the campaign).
 5. **The final glide levels off inside the capture sphere** (`planner.capture_hold_fraction` = 0.45: at 0.45
    eps_p, 9.5 cm, above the docking point instead of at it; a chaser below that height gets a reference that
@@ -528,30 +530,30 @@ the reasons given and not claimed as gains.
    docking point puts the chaser where a few centimetres of position error it cannot see subtend tens of degrees:
    the two vehicles' own sensor biases (3 cm each, `[sitl.sensors]`; the companion's relative position is off by
    3-9 cm per axis in these seeds, without the docking camera of 10) and a target bobbing in the wash (off: 10/10,
-   0.00 / 0.00 deg and 10/10, 1.34 / 13.37 deg: mixed, as it was before the camera, 2.77 / 13.47 and 11.96 /
+   1.58 / 7.05 deg and 10/10, 1.59 / 7.49 deg: mixed, as it was before the camera, 2.77 / 13.47 and 11.96 /
    46.88; before the thrust-scale estimate (9) it helped both, and it is what keeps the chaser off a target that
    bobs up into it). 0.6 left an adverse vertical bias outside the sphere (timeouts, 9/10 in both cases); 0.3 with
    a creep through the sphere (`planner.approach_creep_mps`, kept as a switch, off) was no better (probes).
 6. **The target prediction's acceleration fades** (`estimator.target_accel_decay_s` = 0.3 s): a flying target's
    acceleration is its own position hold fighting gusts and the wash, a transient; 0.5 a t^2 of the 0.5 s drift
    fit over the 2.5 s horizon put the predicted docking point a metre or more away (median distance of a plan's
-   last knot from the docking point 1.5 m before, 0.5 m with it; off: 10/10, 2.35 / 12.91 deg and 10/10, 0.06 /
-   0.65 deg).
+   last knot from the docking point 1.5 m before, 0.5 m with it; off: 10/10, 3.78 / 18.04 deg and 10/10, 1.79 /
+   14.28 deg).
 7. **Delay-aware first knot** (`estimator.telemetry_latency_s` = 0.02 s, the realistic telemetry's latency, as
    `dock-characterise` would identify it): the chaser's estimate is carried over the latency through the planner's
    model under the commands in force, and the target's prediction starts that much later
-   (`offboard/estimation/latency.py`; off: 10/10, 0.24 / 2.38 deg and 10/10, 0.00 / 0.00 deg). At 20 ms this is
+   (`offboard/estimation/latency.py`; off: 10/10, 1.42 / 12.97 deg and 10/10, 0.49 / 4.88 deg). At 20 ms this is
    within the spread of 10 seeds: kept for larger latencies, not claimed as a gain.
 8. **Wash-aware approach: a 1 s dwell at the standoff** (`mission.standoff_dwell_s` = 1.0; 0.6 m above the target,
    inside the wash's potential core) so the target's own hold has absorbed the thrust loss before the final
-   descent (off: 10/10, 0.54 / 5.36 deg and 10/10, 0.00 / 0.00 deg; before the camera 9/10, 5.37 / 25.51 and
+   descent (off: 10/10, 1.81 / 10.79 deg and 10/10, 0.00 / 0.00 deg; before the camera 9/10, 5.37 / 25.51 and
    10/10, 9.23 / 54.44).
 9. **Online thrust-scale (hover-thrust) estimate** (`estimator.hover_thrust_tau_s` = 1.5 s, like PX4's
    MPC_USE_HTE; `offboard/estimation/hover_thrust.py`): the slow part of w along the thrust axis is taken as a
    thrust-scale error and the thrust commands are divided by the scale, so a heavier or weaker vehicle than
    configured gets the thrust limits and tilt gains the planner plans with (w alone is right at hover but leaves
-   the planner's thrust limit at k x planner.thrust_max: at k = 0.72 barely above hover). Off: 10/10, 1.37 / 13.70
-   deg and 10/10, 0.94 / 9.38 deg; before the camera, with it the realistic campaign had no collision (without it
+   the planner's thrust limit at k x planner.thrust_max: at k = 0.72 barely above hover). Off: 10/10, 1.26 / 12.61
+   deg and 10/10, 0.00 / 0.00 deg; before the camera, with it the realistic campaign had no collision (without it
    12: 1 in severe turbulence, 11 in the precision case), and on the combined mismatch in the realistic world
    (`configs/campaigns/mismatch_realistic.toml`) it is what keeps the heavy, weak chaser off the target.
 10. **A docking camera and the relative track** (`[sitl.docking_camera]`, `[estimator.relative]`; a sensor the
@@ -566,29 +568,63 @@ the reasons given and not claimed as gains.
    with its attitude estimate, gated at 5 sigma) and by the two estimates' relative velocity, and plans against
    the target where the camera sees it (no detection for 0.5 s: the estimates alone). The relative position the
    planner uses is then off truth by a median 8.6 mm (largest axis) against 120 mm from the two estimates
-   (tests/test_docking_camera.py, light turbulence, seed 1). Off: 9/10, 7.32 / 26.31 deg and 9/10, 7.93 / 75.66
+   (tests/test_docking_camera.py, light turbulence, seed 1). Off: 9/10, 6.77 / 43.53 deg and 10/10, 1.77 / 13.18
    deg. It reports on the emulated flight controller's link only (a PX4 vehicle gets none yet).
+11. **A turning target prediction, and a target filter that follows a flying target** (`estimator.target_turn_window_s`
+   = 1.5 s; `estimator.target_process_accel_std` = 0.1 instead of Table I's 0.02; `offboard/estimation/
+   target_filter.py`). Replayed on the circling campaign's truth, the straight (fading) prediction ran off along the
+   tangent: median 12 cm off at 1 s and 85 cm at the 2.5 s horizon, and the cone, built on the predicted docking
+   points, held the chaser outside the real one. The prediction now turns at the rate of the reported velocities'
+   heading over 1.5 s (a coordinated turn: constant speed and rate; 9 cm at 1 s, 29 cm at 2.5 s), gated to targets
+   faster than 0.2 m/s and rates significant (3 standard errors) and under 1.5 rad/s, so a hovering target is never
+   turned. Table I's white acceleration is matched to the paper's slowly drifting target; on one that circles and
+   bobs in the wash the filter's velocity lagged the turn by 5.4 cm/s outward (9.6 cm/s rms vertically), and in one
+   trial its gate lost the target in the wash (abort, standoff, 38 deg); at 0.1: 0.4 and 2.5 cm/s, no loss. Off
+   (circling, constant velocity): without the turn 10/10, 4.77 / 17.98 deg and 10/10, 0.00 / 0.00 deg; with Table I's
+   0.02 static 10/10, 0.25 / 2.50, constant velocity 10/10, 1.10 / 11.04, circling 10/10, 6.16 / 60.00 deg. Over
+   seeds 1-20 (probes) the circling target crosses by more than 2 deg in 1 of 20 trials with both, 4 with the turn
+   only, 7 with 0.1 only and 11 with neither.
+12. **A velocity-bias state in the relative track** (`estimator.relative.velocity_bias_std` = 0.015 m/s, a
+   Gauss-Markov state over 30 s; `offboard/estimation/relative_track.py`). The estimates' relative velocity, which
+   the track fuses with the camera's positions, carries the two vehicles' velocity biases (0.01 m/s each,
+   `[sitl.sensors]`); as a state, observable through the camera, it comes out: on the precision case (light, seed 1)
+   the relative velocity's mean error went from -0.012 / -0.025 m/s (x / y) to -0.002 / -0.005 and the relative
+   position's rms error from 7-12 mm to 3 mm. On docking it is no gain: off 10/10, 0.11 / 1.08 deg and 10/10, 0.08 /
+   0.83 deg on these seeds, and over seeds 1-20 6 of 60 moderate trials (static, constant velocity, circling) cross
+   by more than 2 deg with it and without it.
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
-(static) but 10/10, 8.42 / 50.44 deg (constant velocity) in a probe on the same seeds: no net gain.
+(static) but 10/10, 8.42 / 50.44 deg (constant velocity) in a probe on the same seeds: no net gain. Also tried and
+left off (probes; the moderate cases over seeds 1-20, "over 2 deg" counts trials of the 60): fusing the velocity
+measurements newer than the last camera frame (`estimator.relative.fuse_newest_velocity`; fresher, noisier: 9 over
+2 deg against 6); the target's reported velocity in the relative track instead of its filter's
+(`estimator.relative.target_velocity = "reported"`: vertical relative-velocity error 0.060 -> 0.050 m/s rms, but the
+precision case docked 0/6 and 0/8 against 2/6 and 2/8); an input-rate cost (`planner.weights.r_rate`, 1 / 1 / 0.01
+up to 100 / 100 / 1: smoother attitude, precision 0/6 at each against 1/6); a glide floor at the height where the
+lateral error is 27 or 20 deg from the axis (7 and 6 over 2 deg against 6; removed). The chaser's disturbance
+process noise is a trade-off: the precision case docks 12/20 at Table I's 0.5, 5/20 at 1.5 and 4/20 at 5.0, but
+at 1.5 17 of the 60 moderate trials cross by more than 2 deg against 6 at 5.0 (a disturbance estimate noisy on
+the telemetry's white noise against one that lags the gusts).
 
 Together (campaign "realistic", the same seeds as before them): 0 collisions in all 90 trials (before 37);
-moderate turbulence with the wash on: static 10/10, 0.73 / 7.30 deg (before 9/10, 25.75 / 79.16), constant
-velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 11.38 / 38.31
-deg (before 10/10, 29.79 / 99.24, 3 collisions); severe with the wash on 10/10, 5.47 / 18.17 deg (before 9/10,
-39.75 / 105.07, 6 collisions); light 10/10, 0.00 / 0.00 (before 9.82 / 64.97); precision (eps 0.05) 1/10 with
-no collision (before 2/10, 18 collisions). With the wash off: light and moderate 10/10 at 0.00 deg, severe 10/10,
-2.13 / 11.38 (before 10/10, 17.03 / 73.15, 1 collision). Dock times are 1-3 s longer everywhere (the dwell, and
+moderate turbulence with the wash on: static 10/10, 1.38 / 13.83 deg (before 9/10, 25.75 / 79.16), constant
+velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 / 0.00 deg
+(before 10/10, 29.79 / 99.24, 3 collisions); severe with the wash on 10/10, 4.72 / 21.11 deg (before 9/10, 39.75 /
+105.07, 6 collisions); light 10/10, 0.90 / 8.95 (before 9.82 / 64.97); precision (eps 0.05) 1/10 with no
+collision (before 2/10, 18 collisions). With the wash off: light and moderate 10/10 at 0.00 deg, severe 10/10,
+0.67 / 4.31 (before 10/10, 17.03 / 73.15, 1 collision). Dock times are 1-3 s longer everywhere (the dwell, and
 the latch waiting inside the sphere for the relative velocity). The goals (>= 95 % docked, no collision, <= 2
-deg at moderate; >= 90 % in the precision case) are not met. What is left at moderate is the circling target
-(7 of its 10 trials cross the cone, up to 38 deg, with go-arounds; holding the prediction's acceleration or
-fading it over 1 s instead of 0.3 s gave 9.51 / 57.72 and 8.78 / 36.93 deg in a probe) and one static trial
-(7.3 deg). The precision case fails on the relative velocity, not the position: with the camera the chaser's
-relative position is right to millimetres, but within 0.2 m of the target the wash makes it bob vertically at
-0.1-0.2 m/s and the chaser's attitude chatters (body rates median 0.5, up to 2.9 rad/s in seed 1) on the 2 cm / 2
-cm/s white noise of the two estimates, so |dv| <= 0.05 m/s is not met (with that white noise off, 3/5 docked in a
-probe: the noise is part of it, not all). The combined
+deg at moderate; >= 90 % in the precision case) are not met. At moderate one static trial of the 30 crosses the
+cone (seed 3, 13.8 deg), and over seeds 1-20 (probes) 6 of 60 moderate trials do (static 3, constant velocity 2,
+circling 1; 2.04 / 14.28, 1.09 / 12.22 and 0.30 / 5.92 deg): not at the capture but seconds before it, inside the
+capture sphere and still too fast to latch, with the chaser 10 cm off the axis at 11-12 cm height while the flying
+target, pushed sideways and down by the wash, rebounds up into it at 0.1-0.3 m/s (static seed 3 and light seed 6).
+The precision case fails on the relative velocity, not the position: the chaser passes through the 5 cm sphere at
+0.15-0.3 m/s. Within 0.2 m the pair oscillates vertically at 0.5-1 Hz (chaser 0.16, target 0.11 m/s std; with the
+wash off 0.08 and 0.03, 4/4 docked with Table I's disturbance noise), and the chaser's disturbance estimate follows
+the 2 cm/s white noise of its telemetry (with that noise off, 5/6 docked in calm air; with Table I's disturbance
+noise 12/20, at the cost of the moderate cases above). The combined
 mismatch in the realistic world (heavier, weaker, attitude loop twice as slow, 60 ms latency of which the
 companion knows 20, attitude noise; measured before the camera): static 0/10 (timeouts, 0 collisions; the chaser
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0
