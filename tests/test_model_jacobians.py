@@ -136,3 +136,22 @@ def test_thrust_direction_sign_convention():
     w = hover.copy()
     w[9:12] = [0.5, -0.3, 0.2]  # w is a disturbance acceleration
     np.testing.assert_allclose(MODEL.f(w, np.array([0, 0, 9.81]))[3:6], [0.5, -0.3, 0.2], atol=1e-12)
+
+
+def test_acceleration_and_jacobian_is_bit_identical_to_the_separate_calls():
+    """The SCP's assemble takes both from one set of sines and cosines: the very same doubles as the two calls."""
+    model = ReducedModel(gravity=9.81, tau_rp=0.08, tau_t=0.05, dt=0.1)
+    rng = np.random.default_rng(3)
+    m = np.column_stack([rng.uniform(-0.6, 0.6, 25), rng.uniform(-0.6, 0.6, 25), rng.uniform(2.0, 15.0, 25)])
+    w = rng.normal(0.0, 0.5, 3)
+    acc, jac = model.acceleration_and_jacobian(m, w)
+    assert acc.tobytes() == model.acceleration(m, w).tobytes()
+    assert jac.tobytes() == model.acceleration_jacobian(m).tobytes()
+
+
+def test_scp_row_norms_are_numpys_norm_bit_for_bit():
+    from offboard.planning.scp import _row_norms
+
+    x = np.random.default_rng(4).normal(size=(2, 25, 3))
+    assert _row_norms(x, 2).tobytes() == np.linalg.norm(x, axis=2).tobytes()
+    assert _row_norms(x[0], 1).tobytes() == np.linalg.norm(x[0], axis=1).tobytes()

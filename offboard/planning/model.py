@@ -129,6 +129,19 @@ class ReducedModel:
         acc[..., 2] -= self.gravity
         return acc
 
+    def acceleration_and_jacobian(self, m: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(acceleration(m, w), acceleration_jacobian(m))`` with the four sines and cosines taken once instead
+        of three times (the SCP's assemble needs both at the same step means): the same expressions on the same
+        values, so bit-identical to the two calls (a unit test checks that)."""
+        phi, theta, a_t = m[..., 0], m[..., 1], m[..., 2, None]
+        sp, cp, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+        d = _stacked(st, -sp * ct, cp * ct)                                    # thrust_direction
+        dphi = _stacked(np.zeros_like(sp), -cp * ct, -sp * ct)                 # thrust_direction_jacobian
+        dtheta = _stacked(ct, sp * st, -cp * st)
+        acc = a_t * d + w
+        acc[..., 2] -= self.gravity
+        return acc, _stacked(a_t * dphi, a_t * dtheta, d)
+
     def acceleration_jacobian(self, m: np.ndarray) -> np.ndarray:
         """d acc / d m, shape (..., 3, 3) (columns: phi, theta, a_T)."""
         dphi, dtheta = thrust_direction_jacobian(m[..., 0], m[..., 1])

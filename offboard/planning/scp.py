@@ -149,6 +149,12 @@ def _grid_view(arr: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return view
 
 
+def _row_norms(x: np.ndarray, axis: int) -> np.ndarray:
+    """np.linalg.norm(x, axis=axis) of a real array: numpy's own expression for that case (sqrt of the add-reduce
+    of x * x), without its dispatch and argument checks (the merit runs it a few thousand times a trial)."""
+    return np.sqrt(np.add.reduce(x * x, axis=axis))
+
+
 class _Pattern:
     """Collects (row, col) entries block by block; after ``freeze`` maps entry order to CSC data order."""
 
@@ -442,11 +448,12 @@ class ScpProblem:
         p = X[1:, PS]
         pen = 0.0
         if self.obstacles.size:
-            d = np.linalg.norm(p[None] - self.obstacles[:, None], axis=2)
+            diff = p[None] - self.obstacles[:, None]
+            d = _row_norms(diff, 2)
             pen += self.rho_s * max(0.0, float(np.max(self.obstacle_clearance[:, None] - d)))
         if ref.cone_active:
             e = p[self.cone_k - 1] - ref.cone_apex[self.cone_k]
-            viol = np.linalg.norm(e, axis=1) * self.cos_cone + e @ self.axis
+            viol = _row_norms(e, 1) * self.cos_cone + e @ self.axis
             pen += self.rho_c * float(np.sum(np.maximum(viol, 0.0)))
         if col.active.any():
             lin = col.distance + np.einsum("ki,ki->k", col.gradient, p - self._col_p)  # linearised about _col_p
@@ -454,7 +461,14 @@ class ScpProblem:
         return pen
 
     def merit(self, X: np.ndarray, U: np.ndarray, ref: ScpReference, col: CollisionLinearisation) -> float:
-        return self.trajectory_cost(X, U, ref) + self.constraint_penalty(X, ref, col)
+        return self._merit_parts(X, U, ref, col)[0]
+
+    def _merit_parts(self, X: np.ndarray, U: np.ndarray, ref: ScpReference, col: CollisionLinearisation
+                     ) -> tuple[float, float]:
+        """(merit, trajectory cost): the SCvx loop needs the cost of the nominal again as the convex cost at zero
+        deviation, so it keeps it instead of recomputing it."""
+        cost = self.trajectory_cost(X, U, ref)
+        return cost + self.constraint_penalty(X, ref, col), cost
 
     def initial_guess_merit(self, x0: np.ndarray, U: np.ndarray, ref: ScpReference) -> float:
         """Merit of an input sequence rolled out from x0, without the distance rows (they are linearised about
@@ -496,10 +510,9 @@ class ScpProblem:
         """
         N, dt, mdl = self.N, self.dt, self.model
         mean = mdl.step_mean(X[:-1, SS], U)
-        J = mdl.acceleration_jacobian(mean)  # (N, 3, 3)
+        acc, J = mdl.acceleration_and_jacobian(mean, x0[WS])  # (N, 3), (N, 3, 3); w broadcasts over the knots
         js = J * mdl.beta
         ju = J * (1.0 - mdl.beta)
-        acc = mdl.acceleration(mean, x0[WS])  # w broadcasts over the knots
         vals = self._vals
         vals[self.sl_js] = (-dt * js[1:]).ravel()
         vals[self.sl_ju] = (-dt * ju).ravel()
@@ -519,7 +532,7 @@ class ScpProblem:
         n_obs = self.obstacles.shape[0]
         if n_obs:
             diff = pk[None] - self.obstacles[:, None]
-            dist = np.linalg.norm(diff, axis=2, keepdims=True)
+            dist = _row_norms(diff, 2)[..., None]   # np.linalg.norm(..., keepdims=True)
             normal = np.where(dist > 1e-6, diff / np.maximum(dist, 1e-6), np.array([0.0, 0.0, 1.0]))
             offset = self.obstacle_clearance[:, None] + np.einsum("oki,oi->ok", normal, self.obstacles)
             vals[self.sl_obs] = (-normal).ravel()
@@ -585,7 +598,7 @@ class ScpProblem:
         col = self.linearise_collision(X, ref, yaw)  # once per replan: the pairs barely move within one
         collision_s = time.perf_counter() - t_col
         self._col_p = X[1:, PS].copy()
-        J_ref = self.merit(X, U, ref, col)
+        J_ref, cost_ref = self._merit_parts(X, U, ref, col)   # cost_ref: trajectory_cost of the nominal (X, U)
         radius = pc.trust_radius_init
         timings: list[IterationTiming] = []
         status, accepted, solved_any = "NotSolved", 0, False
@@ -595,7 +608,7 @@ class ScpProblem:
         for _ in range(iters):
             t0 = time.perf_counter()
             self.assemble(x0, X, U, ref, radius, col)
-            J_lin0 = self.trajectory_cost(X, U, ref)  # the convex cost at the nominal (deviations zero)
+            J_lin0 = cost_ref  # the convex cost at the nominal (deviations zero)
             t1 = time.perf_counter()
             res = self.solver.solve()
             t2 = time.perf_counter()
@@ -613,7 +626,7 @@ class ScpProblem:
             nu = z[self.iNU]
             L = res.objective + J_lin0 - self.rho_u * float(np.sum(du * du))
             X_new = self.model.rollout(x0, U_new)
-            J_new = self.merit(X_new, U_new, ref, col)
+            J_new, cost_new = self._merit_parts(X_new, U_new, ref, col)
             predicted = J_ref - L
             actual = J_ref - J_new
             if predicted > 1e-12:
@@ -624,7 +637,7 @@ class ScpProblem:
                 ratio = 1.0 if actual >= 0.0 else -math.inf
             cand_nu, cand_sig = float(np.linalg.norm(nu)), float(np.sum(z[self.iSIG]))
             if ratio >= pc.ratio_reject:
-                X, U, J_ref = X_new, U_new, J_new
+                X, U, J_ref, cost_ref = X_new, U_new, J_new, cost_new
                 accepted += 1
                 adopted_status = status
                 nu_norm, cone_slack = cand_nu, cand_sig
