@@ -66,3 +66,36 @@ def test_random_bytes_never_raise_and_a_good_frame_still_decodes_after(chunks, d
         dec.feed(chunk)
     if datagram_mode:
         assert len(dec.feed(_frame()).messages) == 1
+
+
+_F32 = st.floats(width=32, allow_nan=False) | st.sampled_from([0.0, -0.0, float("inf"), float("nan")])
+
+
+@settings(max_examples=300, deadline=None)
+@given(ms=st.integers(0, 2**32 - 1), f=st.lists(_F32, min_size=11, max_size=11), seq=st.integers(0, 255),
+       sysid=st.integers(1, 255), compid=st.integers(0, 255))
+def test_hand_packed_telemetry_frames_are_pymavlinks_bytes(ms, f, seq, sysid, compid):
+    """The hand encoder of the 100 Hz telemetry (codec._HAND_PACKED): byte for byte pymavlink's frames, with the
+    same sequence number and counters after, zero fields (trailing-zero stripping) included."""
+    def messages(factory):
+        return [factory.attitude_encode(ms, *f[:6]),
+                factory.attitude_quaternion_encode(ms, *f[:7], f[7:11]),
+                factory.attitude_quaternion_encode(ms, *f[:7]),
+                factory.local_position_ned_encode(ms, *f[:6]),
+                factory.local_position_ned_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)]
+
+    hand, ref = FrameEncoder(sysid, compid), FrameEncoder(sysid, compid)
+    hand.factory.seq = ref.factory.seq = seq
+    for msg_hand, msg_ref in zip(messages(hand.factory), messages(ref.factory)):
+        ref.factory.send(msg_ref)
+        assert hand.pack(msg_hand) == ref._sink.chunks.pop()
+    assert (hand.factory.seq, hand.factory.total_packets_sent, hand.factory.total_bytes_sent) == (
+        ref.factory.seq, ref.factory.total_packets_sent, ref.factory.total_bytes_sent)
+
+
+def test_signed_telemetry_goes_through_pymavlink():
+    signed, plain = FrameEncoder(1, 1, signing_secret=b"k" * 32), FrameEncoder(1, 1)
+    frame = signed.pack(signed.factory.attitude_encode(1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0))
+    unsigned = plain.pack(plain.factory.attitude_encode(1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0))
+    assert frame[2] & M.MAVLINK_IFLAG_SIGNED and len(frame) == len(unsigned) + 13   # the 13-byte signature
+    assert len(FrameDecoder(datagram_mode=True, signing_secret=b"k" * 32).feed(frame).messages) == 1

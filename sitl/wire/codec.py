@@ -6,7 +6,9 @@ out, so the same endpoint code runs over UDP and over the lockstep's in-memory p
 
 from __future__ import annotations
 
+import operator
 import os
+import struct
 import time
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -17,6 +19,7 @@ from dockconfig.signing import signing_secret  # noqa: F401 - one rule for both 
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 MAVLinkMessage = mavlink2.MAVLink_message
+_mcrf4xx = mavlink2.mcrf4xx    # fastcrc's CRC-16/MCRF4XX, the function pymavlink's own x25crc calls (None without)
 MAVLinkFactory = mavlink2.MAVLink
 _Unknown = mavlink2.MAVLink_unknown
 _SIGNATURE_REASON = "Invalid signature"
@@ -92,8 +95,37 @@ class _Collector:
         self.chunks.append(bytes(data))
 
 
+def _fields(*names: str):
+    return operator.attrgetter(*names)
+
+
+def _attitude_quaternion_fields(msg: MAVLinkMessage) -> tuple:
+    o = msg.repr_offset_q
+    return (msg.time_boot_ms, msg.q1, msg.q2, msg.q3, msg.q4, msg.rollspeed, msg.pitchspeed, msg.yawspeed,
+            o[0], o[1], o[2], o[3])
+
+
+# The 100 Hz telemetry (three quarters of the frames a lockstep trial sends): their payload fields in the order
+# each class's pymavlink ``pack`` hands them to its ``unpacker`` (tests/test_sitl_wire_codec.py checks the
+# frames byte for byte against pymavlink's).
+_HAND_PACKED = {
+    mavlink2.MAVLink_attitude_message: _fields("time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed",
+                                               "yawspeed"),
+    mavlink2.MAVLink_attitude_quaternion_message: _attitude_quaternion_fields,
+    mavlink2.MAVLink_local_position_ned_message: _fields("time_boot_ms", "x", "y", "z", "vx", "vy", "vz"),
+}
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
 class FrameEncoder:
-    """Packs messages as one MAVLink 2 system/component, keeping the sequence number like a real autopilot."""
+    """Packs messages as one MAVLink 2 system/component, keeping the sequence number like a real autopilot.
+
+    Unsigned frames of the hot telemetry messages (``_HAND_PACKED``) are built here with pymavlink's own steps
+    (its payload struct, trailing zeros stripped down to one byte, the v2 header, CRC-16/MCRF4XX over header and
+    payload and the message's CRC extra): the same bytes without its per-message header object, CRC object and
+    byte-array copies (the SITL sends some 400 of them per simulated second). Everything else goes through
+    pymavlink."""
 
     def __init__(self, sysid: int, compid: int = 1, signing_secret: bytes | None = None) -> None:
         self._sink = _Collector()
@@ -107,8 +139,23 @@ class FrameEncoder:
             sg.timestamp = int(max(0.0, time.time() - _SIGNING_EPOCH_S) * 100_000)
 
     def pack(self, msg: MAVLinkMessage) -> bytes:
-        self.factory.send(msg)
-        frame = self._sink.chunks.pop()
+        fields = _HAND_PACKED.get(type(msg))
+        factory = self.factory
+        if fields is None or factory.signing.sign_outgoing or factory.send_callback is not None or _mcrf4xx is None:
+            factory.send(msg)
+            return self._sink.chunks.pop()
+        payload = msg.unpacker.pack(*fields(msg))
+        payload = payload.rstrip(b"\0") or payload[:1]    # MAVLink 2 drops trailing zeros, keeps one byte
+        msg_id = msg.id
+        head = _V2_HEADER.pack(253, len(payload), 0, 0, factory.seq, factory.srcSystem, factory.srcComponent,
+                               msg_id & 0xFFFF, msg_id >> 16)
+        body = head + payload
+        crc = _mcrf4xx(bytes((msg.crc_extra,)), _mcrf4xx(body[1:], 0xFFFF))
+        frame = body + _CRC.pack(crc)
+        # what MAVLink.send does after packing
+        factory.seq = (factory.seq + 1) % 256
+        factory.total_packets_sent += 1
+        factory.total_bytes_sent += len(frame)
         return frame
 
 
