@@ -201,6 +201,9 @@ class ScpProblem:
         # Benchmarks set a list here to receive (subproblem, optimal cost, status) of every iteration.
         self.record: list[tuple[Subproblem, float, str]] | None = None
         self._col_p = np.zeros((self.N, 3))
+        # (x0, clipped inputs, reference, rollout, trajectory cost) of this replan's initial guesses
+        self._col_cache: tuple | None = None   # _collision_terms': (col, _col_p, terms)
+        self._guess_rollouts: list[tuple[np.ndarray, np.ndarray, ScpReference, np.ndarray, float]] = []
         self._init_views()
         self._build_solver(cfg, pattern, cones)
 
@@ -474,7 +477,22 @@ class ScpProblem:
         """Merit of an input sequence rolled out from x0, without the distance rows (they are linearised about
         whichever guess wins, so they cannot judge between guesses)."""
         U = np.clip(U, self.u_min, self.u_max)
-        return self.merit(self.model.rollout(x0, U), U, ref, self._no_col)
+        X = self.model.rollout(x0, U)
+        merit, cost = self._merit_parts(X, U, ref, self._no_col)
+        # the winner is rolled out again from the same state as the SCvx loop's first nominal: kept for it
+        self._guess_rollouts = self._guess_rollouts[-1:] + [(np.array(x0, dtype=float), U, ref, X, cost)]
+        return merit
+
+    def _first_nominal(self, x0: np.ndarray, U: np.ndarray, ref: ScpReference) -> tuple[np.ndarray, float | None]:
+        """(rollout of the clipped inputs U from x0, its trajectory cost or None): the one ``initial_guess_merit``
+        made of the same inputs from the same state (compared byte for byte) when there is one, else a new
+        rollout; the kept rollouts are dropped either way (one replan's guesses)."""
+        kept, self._guess_rollouts = self._guess_rollouts, []
+        x0_bytes, u_bytes = np.asarray(x0, dtype=float).tobytes(), U.tobytes()
+        for x0_k, U_k, ref_k, X_k, cost_k in kept:
+            if ref_k is ref and U_k.tobytes() == u_bytes and x0_k.tobytes() == x0_bytes:
+                return X_k, cost_k
+        return self.model.rollout(x0, U), None
 
     # ------------------------------------------------------------------ one subproblem
     def linearise_collision(self, X: np.ndarray, ref: ScpReference, yaw: float) -> CollisionLinearisation:
@@ -499,6 +517,19 @@ class ScpProblem:
                     grad[k] = grad[k - 1]
                     dist[k] = dist[k - 1] + float(grad[k - 1] @ (rel[k] - rel[k - 1]))
         return CollisionLinearisation(active[1:], dist[1:], grad[1:])
+
+    def _collision_terms(self, col: CollisionLinearisation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(gradient rows, their offsets, A's values) of the distance rows: one linearisation (about ``_col_p``)
+        serves a whole replan, so they are computed once for it, not in every iteration's assemble. The cache
+        holds the objects it was computed from, so an identity match cannot be a recycled id."""
+        cached = self._col_cache
+        if cached is not None and cached[0] is col and cached[1] is self._col_p:
+            return cached[2]
+        g = np.where(col.active[:, None], col.gradient, 0.0)
+        col_off = np.where(col.active, self.alpha_min - col.distance + np.einsum("ki,ki->k", g, self._col_p), -1.0)
+        terms = (g, col_off, (-g).ravel())
+        self._col_cache = (col, self._col_p, terms)
+        return terms
 
     def assemble(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, ref: ScpReference, radius: float,
                  col: CollisionLinearisation) -> Subproblem:
@@ -541,9 +572,8 @@ class ScpProblem:
             normal = np.zeros((0, N, 3))
             offset = np.zeros((0, N))
         # chaser-target distance: d_bar + g'(p - p_lin) >= alpha_min - s
-        g = np.where(col.active[:, None], col.gradient, 0.0)
-        col_off = np.where(col.active, self.alpha_min - col.distance + np.einsum("ki,ki->k", g, self._col_p), -1.0)
-        vals[self.sl_col] = (-g).ravel()
+        g, col_off, neg_g = self._collision_terms(col)
+        vals[self.sl_col] = neg_g
         self._b_col[...] = np.einsum("ki,ki->k", g, pk) - col_off
         # speed SOC around the nominal velocity
         self._b_speed[...] = v_bar[1:]
@@ -593,12 +623,16 @@ class ScpProblem:
         pc = self.cfg.planner
         iters = pc.max_iterations if max_iterations is None else max_iterations
         U = np.clip(u_init, self.u_min, self.u_max)
-        X = self.model.rollout(x0, U)
+        X, cost_ref = self._first_nominal(x0, U, ref)
         t_col = time.perf_counter()
         col = self.linearise_collision(X, ref, yaw)  # once per replan: the pairs barely move within one
         collision_s = time.perf_counter() - t_col
         self._col_p = X[1:, PS].copy()
-        J_ref, cost_ref = self._merit_parts(X, U, ref, col)   # cost_ref: trajectory_cost of the nominal (X, U)
+        # cost_ref: trajectory_cost of the nominal (X, U); the merit is that plus the penalties (merit's own sum)
+        if cost_ref is None:
+            J_ref, cost_ref = self._merit_parts(X, U, ref, col)
+        else:
+            J_ref = cost_ref + self.constraint_penalty(X, ref, col)
         radius = pc.trust_radius_init
         timings: list[IterationTiming] = []
         status, accepted, solved_any = "NotSolved", 0, False
