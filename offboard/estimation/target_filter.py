@@ -287,13 +287,17 @@ class TargetFilter:
     def drift_fit(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(velocity at the last update, acceleration) from the line through the reported velocities of the drift
         window; None when the fit is off or the window holds too few samples (under half its span)."""
+        fit = self._drift_fit_shared()
+        return None if fit is None else (fit[0].copy(), fit[1].copy())
+
+    def _drift_fit_shared(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``drift_fit`` without the copies: the cached arrays themselves, for callers that only read them."""
         if self._drift_window <= 0.0 or len(self._velocities) < 5 or self.time_s is None:
             return None
         # one fit per window: the planner's prediction and the companion's checks ask several times per sample
         key = (self.time_s, self._velocities[0][0], len(self._velocities))
         if self._drift_cache is not None and self._drift_cache[0] == key:
-            fit = self._drift_cache[1]
-            return None if fit is None else (fit[0].copy(), fit[1].copy())
+            return self._drift_cache[1]
         window = self._window(self._drift_window)
         ts = np.fromiter((t for t, _ in window), float, len(window)) - self.time_s
         if len(window) < 5 or -ts[0] < 0.5 * self._drift_window:
@@ -304,7 +308,7 @@ class TargetFilter:
         a = (tc @ (vs - vs.mean(axis=0))) / float(tc @ tc)
         v0 = vs.mean(axis=0) - a * ts.mean()
         self._drift_cache = (key, (v0, a))
-        return v0.copy(), a.copy()
+        return v0, a
 
     def turn_rate(self) -> float | None:
         """The target's turn rate (rad/s, positive counter-clockwise seen from above: about ENU up) from the heading
@@ -363,9 +367,12 @@ class TargetFilter:
         if not (math.isfinite(t0) and math.isfinite(dt) and dt > 0 and n >= 0):
             raise ValueError(f"TargetFilter.predict_trajectory: bad arguments t0={t0} dt={dt} n={n}")
         tau = (t0 - self.time_s) + dt * np.arange(n + 1)  # type: ignore[operator]
-        p, v = self.state()
+        # read-only views of the state and the cached fit (every result below is a new array; the turn copies a
+        # before changing it): the copies state() and drift_fit() make for their callers are not needed here
+        x = self._est.x
+        p, v = x[0:3, 0], x[3:6, 0]
         a = self.acceleration
-        fit = self.drift_fit()
+        fit = self._drift_fit_shared()
         if fit is not None:
             v, a = fit
         tt = tau[:, None]
@@ -383,7 +390,7 @@ class TargetFilter:
             turn_v = np.column_stack([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1], np.full(len(tau), v[2])])
         # the straight-line part: the velocity (unless the turn carries it) and the acceleration
         lin_p = v * tt if turn_p is None else turn_p
-        lin_v = np.broadcast_to(v, (len(tau), 3)) if turn_v is None else turn_v
+        lin_v = v if turn_v is None else turn_v   # v broadcasts over the knots in the sums below, as before
         if self._accel_decay > 0.0:
             # a(t) = a exp(-t / T): the acceleration of a vehicle that holds its own position is a transient, not
             # a trend; integrated exactly: v + a T (1 - e), p + v t + a T (t - T (1 - e)), e = exp(-t / T)
