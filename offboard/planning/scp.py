@@ -149,6 +149,12 @@ def _grid_view(arr: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return view
 
 
+def _row_norms(x: np.ndarray, axis: int) -> np.ndarray:
+    """np.linalg.norm(x, axis=axis) of a real array: numpy's own expression for that case (sqrt of the add-reduce
+    of x * x), without its dispatch and argument checks (the merit runs it a few thousand times a trial)."""
+    return np.sqrt(np.add.reduce(x * x, axis=axis))
+
+
 class _Pattern:
     """Collects (row, col) entries block by block; after ``freeze`` maps entry order to CSC data order."""
 
@@ -195,6 +201,9 @@ class ScpProblem:
         # Benchmarks set a list here to receive (subproblem, optimal cost, status) of every iteration.
         self.record: list[tuple[Subproblem, float, str]] | None = None
         self._col_p = np.zeros((self.N, 3))
+        # (x0, clipped inputs, reference, rollout, trajectory cost) of this replan's initial guesses
+        self._col_cache: tuple | None = None   # _collision_terms': (col, _col_p, terms)
+        self._guess_rollouts: list[tuple[np.ndarray, np.ndarray, ScpReference, np.ndarray, float]] = []
         self._init_views()
         self._build_solver(cfg, pattern, cones)
 
@@ -442,11 +451,12 @@ class ScpProblem:
         p = X[1:, PS]
         pen = 0.0
         if self.obstacles.size:
-            d = np.linalg.norm(p[None] - self.obstacles[:, None], axis=2)
+            diff = p[None] - self.obstacles[:, None]
+            d = _row_norms(diff, 2)
             pen += self.rho_s * max(0.0, float(np.max(self.obstacle_clearance[:, None] - d)))
         if ref.cone_active:
             e = p[self.cone_k - 1] - ref.cone_apex[self.cone_k]
-            viol = np.linalg.norm(e, axis=1) * self.cos_cone + e @ self.axis
+            viol = _row_norms(e, 1) * self.cos_cone + e @ self.axis
             pen += self.rho_c * float(np.sum(np.maximum(viol, 0.0)))
         if col.active.any():
             lin = col.distance + np.einsum("ki,ki->k", col.gradient, p - self._col_p)  # linearised about _col_p
@@ -454,13 +464,35 @@ class ScpProblem:
         return pen
 
     def merit(self, X: np.ndarray, U: np.ndarray, ref: ScpReference, col: CollisionLinearisation) -> float:
-        return self.trajectory_cost(X, U, ref) + self.constraint_penalty(X, ref, col)
+        return self._merit_parts(X, U, ref, col)[0]
+
+    def _merit_parts(self, X: np.ndarray, U: np.ndarray, ref: ScpReference, col: CollisionLinearisation
+                     ) -> tuple[float, float]:
+        """(merit, trajectory cost): the SCvx loop needs the cost of the nominal again as the convex cost at zero
+        deviation, so it keeps it instead of recomputing it."""
+        cost = self.trajectory_cost(X, U, ref)
+        return cost + self.constraint_penalty(X, ref, col), cost
 
     def initial_guess_merit(self, x0: np.ndarray, U: np.ndarray, ref: ScpReference) -> float:
         """Merit of an input sequence rolled out from x0, without the distance rows (they are linearised about
         whichever guess wins, so they cannot judge between guesses)."""
         U = np.clip(U, self.u_min, self.u_max)
-        return self.merit(self.model.rollout(x0, U), U, ref, self._no_col)
+        X = self.model.rollout(x0, U)
+        merit, cost = self._merit_parts(X, U, ref, self._no_col)
+        # the winner is rolled out again from the same state as the SCvx loop's first nominal: kept for it
+        self._guess_rollouts = self._guess_rollouts[-1:] + [(np.array(x0, dtype=float), U, ref, X, cost)]
+        return merit
+
+    def _first_nominal(self, x0: np.ndarray, U: np.ndarray, ref: ScpReference) -> tuple[np.ndarray, float | None]:
+        """(rollout of the clipped inputs U from x0, its trajectory cost or None): the one ``initial_guess_merit``
+        made of the same inputs from the same state (compared byte for byte) when there is one, else a new
+        rollout; the kept rollouts are dropped either way (one replan's guesses)."""
+        kept, self._guess_rollouts = self._guess_rollouts, []
+        x0_bytes, u_bytes = np.asarray(x0, dtype=float).tobytes(), U.tobytes()
+        for x0_k, U_k, ref_k, X_k, cost_k in kept:
+            if ref_k is ref and U_k.tobytes() == u_bytes and x0_k.tobytes() == x0_bytes:
+                return X_k, cost_k
+        return self.model.rollout(x0, U), None
 
     # ------------------------------------------------------------------ one subproblem
     def linearise_collision(self, X: np.ndarray, ref: ScpReference, yaw: float) -> CollisionLinearisation:
@@ -486,6 +518,19 @@ class ScpProblem:
                     dist[k] = dist[k - 1] + float(grad[k - 1] @ (rel[k] - rel[k - 1]))
         return CollisionLinearisation(active[1:], dist[1:], grad[1:])
 
+    def _collision_terms(self, col: CollisionLinearisation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(gradient rows, their offsets, A's values) of the distance rows: one linearisation (about ``_col_p``)
+        serves a whole replan, so they are computed once for it, not in every iteration's assemble. The cache
+        holds the objects it was computed from, so an identity match cannot be a recycled id."""
+        cached = self._col_cache
+        if cached is not None and cached[0] is col and cached[1] is self._col_p:
+            return cached[2]
+        g = np.where(col.active[:, None], col.gradient, 0.0)
+        col_off = np.where(col.active, self.alpha_min - col.distance + np.einsum("ki,ki->k", g, self._col_p), -1.0)
+        terms = (g, col_off, (-g).ravel())
+        self._col_cache = (col, self._col_p, terms)
+        return terms
+
     def assemble(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, ref: ScpReference, radius: float,
                  col: CollisionLinearisation) -> Subproblem:
         """Write q, b and A's values for the linearisation about the nominal (X, U) into the solver.
@@ -496,10 +541,9 @@ class ScpProblem:
         """
         N, dt, mdl = self.N, self.dt, self.model
         mean = mdl.step_mean(X[:-1, SS], U)
-        J = mdl.acceleration_jacobian(mean)  # (N, 3, 3)
+        acc, J = mdl.acceleration_and_jacobian(mean, x0[WS])  # (N, 3), (N, 3, 3); w broadcasts over the knots
         js = J * mdl.beta
         ju = J * (1.0 - mdl.beta)
-        acc = mdl.acceleration(mean, x0[WS])  # w broadcasts over the knots
         vals = self._vals
         vals[self.sl_js] = (-dt * js[1:]).ravel()
         vals[self.sl_ju] = (-dt * ju).ravel()
@@ -519,7 +563,7 @@ class ScpProblem:
         n_obs = self.obstacles.shape[0]
         if n_obs:
             diff = pk[None] - self.obstacles[:, None]
-            dist = np.linalg.norm(diff, axis=2, keepdims=True)
+            dist = _row_norms(diff, 2)[..., None]   # np.linalg.norm(..., keepdims=True)
             normal = np.where(dist > 1e-6, diff / np.maximum(dist, 1e-6), np.array([0.0, 0.0, 1.0]))
             offset = self.obstacle_clearance[:, None] + np.einsum("oki,oi->ok", normal, self.obstacles)
             vals[self.sl_obs] = (-normal).ravel()
@@ -528,9 +572,8 @@ class ScpProblem:
             normal = np.zeros((0, N, 3))
             offset = np.zeros((0, N))
         # chaser-target distance: d_bar + g'(p - p_lin) >= alpha_min - s
-        g = np.where(col.active[:, None], col.gradient, 0.0)
-        col_off = np.where(col.active, self.alpha_min - col.distance + np.einsum("ki,ki->k", g, self._col_p), -1.0)
-        vals[self.sl_col] = (-g).ravel()
+        g, col_off, neg_g = self._collision_terms(col)
+        vals[self.sl_col] = neg_g
         self._b_col[...] = np.einsum("ki,ki->k", g, pk) - col_off
         # speed SOC around the nominal velocity
         self._b_speed[...] = v_bar[1:]
@@ -580,12 +623,16 @@ class ScpProblem:
         pc = self.cfg.planner
         iters = pc.max_iterations if max_iterations is None else max_iterations
         U = np.clip(u_init, self.u_min, self.u_max)
-        X = self.model.rollout(x0, U)
+        X, cost_ref = self._first_nominal(x0, U, ref)
         t_col = time.perf_counter()
         col = self.linearise_collision(X, ref, yaw)  # once per replan: the pairs barely move within one
         collision_s = time.perf_counter() - t_col
         self._col_p = X[1:, PS].copy()
-        J_ref = self.merit(X, U, ref, col)
+        # cost_ref: trajectory_cost of the nominal (X, U); the merit is that plus the penalties (merit's own sum)
+        if cost_ref is None:
+            J_ref, cost_ref = self._merit_parts(X, U, ref, col)
+        else:
+            J_ref = cost_ref + self.constraint_penalty(X, ref, col)
         radius = pc.trust_radius_init
         timings: list[IterationTiming] = []
         status, accepted, solved_any = "NotSolved", 0, False
@@ -595,7 +642,7 @@ class ScpProblem:
         for _ in range(iters):
             t0 = time.perf_counter()
             self.assemble(x0, X, U, ref, radius, col)
-            J_lin0 = self.trajectory_cost(X, U, ref)  # the convex cost at the nominal (deviations zero)
+            J_lin0 = cost_ref  # the convex cost at the nominal (deviations zero)
             t1 = time.perf_counter()
             res = self.solver.solve()
             t2 = time.perf_counter()
@@ -613,7 +660,7 @@ class ScpProblem:
             nu = z[self.iNU]
             L = res.objective + J_lin0 - self.rho_u * float(np.sum(du * du))
             X_new = self.model.rollout(x0, U_new)
-            J_new = self.merit(X_new, U_new, ref, col)
+            J_new, cost_new = self._merit_parts(X_new, U_new, ref, col)
             predicted = J_ref - L
             actual = J_ref - J_new
             if predicted > 1e-12:
@@ -624,7 +671,7 @@ class ScpProblem:
                 ratio = 1.0 if actual >= 0.0 else -math.inf
             cand_nu, cand_sig = float(np.linalg.norm(nu)), float(np.sum(z[self.iSIG]))
             if ratio >= pc.ratio_reject:
-                X, U, J_ref = X_new, U_new, J_new
+                X, U, J_ref, cost_ref = X_new, U_new, J_new, cost_new
                 accepted += 1
                 adopted_status = status
                 nu_norm, cone_slack = cand_nu, cand_sig
