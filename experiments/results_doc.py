@@ -607,16 +607,18 @@ process noise is a trade-off: the precision case docks 12/20 at Table I's 0.5, 5
 at 1.5 17 of the 60 moderate trials cross by more than 2 deg against 6 at 5.0 (a disturbance estimate noisy on
 the telemetry's white noise against one that lags the gusts).
 
-Together (campaign "realistic", the same seeds as before them): 0 collisions in all 90 trials (before 37);
+Together (campaign "realistic", the same seeds as before them): 0 collisions in all 110 trials (before 37 in 90);
 moderate turbulence with the wash on: static 10/10, 1.38 / 13.83 deg (before 9/10, 25.75 / 79.16), constant
 velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 / 0.00 deg
-(before 10/10, 29.79 / 99.24, 3 collisions); severe with the wash on 10/10, 4.72 / 21.11 deg (before 9/10, 39.75 /
+(before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target (its companion commands them
+to its own flight controller; new cases) 10/10, 1.75 / 12.74 deg and 10/10, 0.81 / 8.09 deg; severe with the wash on 10/10, 4.72 / 21.11 deg (before 9/10, 39.75 /
 105.07, 6 collisions); light 10/10, 0.90 / 8.95 (before 9.82 / 64.97); precision (eps 0.05) 1/10 with no
 collision (before 2/10, 18 collisions). With the wash off: light and moderate 10/10 at 0.00 deg, severe 10/10,
 0.67 / 4.31 (before 10/10, 17.03 / 73.15, 1 collision). Dock times are 1-3 s longer everywhere (the dwell, and
 the latch waiting inside the sphere for the relative velocity). The goals (>= 95 % docked, no collision, <= 2
-deg at moderate; >= 90 % in the precision case) are not met. At moderate one static trial of the 30 crosses the
-cone (seed 3, 13.8 deg), and over seeds 1-20 (probes) 6 of 60 moderate trials do (static 3, constant velocity 2,
+deg at moderate; >= 90 % in the precision case) are not met. At moderate 4 of the 50 trials cross the cone by
+more than 2 deg (static seed 3, 13.8 deg; flying constant velocity 4.4 and 12.7; flying circling 8.1), and over
+seeds 1-20 (probes) 6 of 60 trials of the first three moderate cases do (static 3, constant velocity 2,
 circling 1; 2.04 / 14.28, 1.09 / 12.22 and 0.30 / 5.92 deg): not at the capture but seconds before it, inside the
 capture sphere and still too fast to latch, with the chaser 10 cm off the axis at 11-12 cm height while the flying
 target, pushed sideways and down by the wash, rebounds up into it at 0.1-0.3 m/s (static seed 3 and light seed 6).
