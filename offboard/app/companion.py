@@ -30,7 +30,7 @@ from offboard.app.preflight import Preflight, PreflightSettings
 from offboard.planning.planner import ChaserEstimate, Phase, Plan, Planner, PlannerInputError, TargetPrediction
 from offboard.app.run_log import MISSION_START_EVENT, RunLog
 from offboard.app.sim_time_logging import VehicleClock
-from offboard.sharing.target_feed import TargetFeed
+from offboard.sharing.target_feed import ReceivedTarget, TargetFeed
 from offboard.link.session import VehicleSession
 from offboard.link.vehicle_link import (Attitude, LinkEvent, LocalPosition, RelativeTarget, StatusText, VehicleLink,
                                         VehicleRestart)
@@ -268,7 +268,7 @@ class ChaserCompanion:
         if self.relative is not None:
             self.relative.reset()
 
-    def _fuse_reported_velocity(self, target_state) -> None:  # noqa: ANN001 - sharing.target_feed.ReceivedTarget
+    def _fuse_reported_velocity(self, target_state: ReceivedTarget) -> None:
         """The target's reported velocity minus the chaser's estimate, for the relative track, at the sample's
         time: both vehicles' estimates are ``telemetry_latency_s`` old when stamped."""
         rel = self.relative

@@ -164,10 +164,11 @@ class RelativeTrack:
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(relative position, relative velocity) at truth time t; call when :meth:`active`.
 
-        The fused state stands at the last detection, one camera latency and up to a frame behind t. The velocity
-        measurements since then wait for a later detection (so that every measurement is fused in time order);
-        here they are applied to a copy, so the answer is as recent as the newest of them, and then carried to t
-        at constant velocity."""
+        The fused state stands at the last detection, one camera latency and up to a frame behind t, and is
+        carried to t at constant velocity. The velocity measurements since then wait for a later detection (so
+        that every measurement is fused in time order); with ``fuse_newest_velocity`` they are first applied to a
+        copy, so the answer is as recent as the newest of them (fresher, and noisier: off in
+        configs/realistic.toml, see the config key)."""
         assert self._r is not None
         if not self.cfg.fuse_newest_velocity:
             dt = t - self._t
