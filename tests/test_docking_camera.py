@@ -22,6 +22,8 @@ from sitl.lockstep import LockstepSitl  # noqa: E402
 from sitl.physics.truth import VehicleTruth  # noqa: E402
 from sitl.wire.docking_camera import DockingCamera, relative_body_frd  # noqa: E402
 
+from realistic_cycles import realistic_cycles  # noqa: E402
+
 PAPER = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -171,28 +173,13 @@ def test_relative_track_rejects_an_outlier_and_counts_it():
 def test_in_a_lockstep_trial_the_chaser_plans_on_the_relative_position_the_camera_sees():
     # configs/realistic.toml: each vehicle's estimate carries its own 3 cm bias; the docking camera's track puts the
     # target where it is relative to the chaser, which the two estimates alone do not.
-    from experiments.lockstep import LockstepTrial
-
-    trial = LockstepTrial(Path(__file__).resolve().parents[1] / "configs" / "realistic.toml", 1, None,
-                          {"wind": {"dryden": {"intensity": "light"}}})
-    c, world = trial.companion, trial.sitl.world
-    raw, fixed = [], []
-    previous = None   # the estimates carry the state of 20 ms ago (sitl.sensors.latency_s): one lockstep step
-    try:
-        while trial.sitl.time_s < 6.0:
-            trial.sitl.advance(0.02)
-            trial.target.step()
-            c.step()
-            truth, previous = previous, world.truth("target").position - world.truth("chaser").position
-            t = c.vehicle_time_s
-            if (truth is None or t is None or c.relative is None or not c.relative.active(t - 0.02)
-                    or not c.target_filter.initialised):
-                continue
-            est = c.target_filter.state()[0] - c.chaser_filter.position
-            raw.append(np.abs(est - truth).max())
-            fixed.append(np.abs(est + c._target_offset(t)[0] - truth).max())
-    finally:
-        trial.close()
+    raw, fixed, c = [], [], None
+    for c, t, truth, _ in realistic_cycles({"wind": {"dryden": {"intensity": "light"}}}):
+        if c.relative is None or not c.relative.active(t - 0.02) or not c.target_filter.initialised:
+            continue
+        est = c.target_filter.state()[0] - c.chaser_filter.position
+        raw.append(np.abs(est - truth).max())
+        fixed.append(np.abs(est + c._target_offset(t)[0] - truth).max())
     assert len(fixed) > 100 and c.relative.counters.detections > 50
     assert np.median(fixed) < 0.015 and np.median(fixed) < np.median(raw) / 5   # measured 8.6 mm against 120 mm
 

@@ -13,6 +13,7 @@ from offboard.config import RelativeTrackConfig, load_offboard_config
 from offboard.estimation.relative_track import RelativeTrack
 from offboard.planning.planner import ChaserEstimate, Phase, Planner, TargetPrediction
 from offboard.planning.scp import ScpProblem, ScpReference
+from realistic_cycles import realistic_cycles
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
 
@@ -120,25 +121,12 @@ def test_with_an_input_rate_cost_a_replan_moves_the_command_in_flight_less(cfg):
 
 @pytest.mark.parametrize("source", ["filter", "reported"])
 def test_in_a_lockstep_trial_the_relative_velocity_follows_truth_from_either_velocity_source(source):
-    from experiments.lockstep import LockstepTrial
-
-    trial = LockstepTrial(Path(__file__).resolve().parents[1] / "configs" / "realistic.toml", 1, None,
-                          {"wind": {"dryden": {"intensity": "light"}},
-                           "estimator": {"relative": {"target_velocity": source}}})
-    c, world = trial.companion, trial.sitl.world
-    errors, previous = [], None   # the estimates carry the state of 20 ms ago: one lockstep step
-    try:
-        while trial.sitl.time_s < 6.0:
-            trial.sitl.advance(0.02)
-            trial.target.step()
-            c.step()
-            truth, previous = previous, world.truth("target").velocity - world.truth("chaser").velocity
-            t = c.vehicle_time_s
-            if truth is None or t is None or c.relative is None or not c.relative.active(t - 0.02):
-                continue
-            errors.append(np.abs(c.relative.state(t - 0.02)[1] - truth).max())
-    finally:
-        trial.close()
+    errors = []
+    for c, t, _, truth in realistic_cycles({"wind": {"dryden": {"intensity": "light"}},
+                                            "estimator": {"relative": {"target_velocity": source}}}):
+        if c.relative is None or not c.relative.active(t - 0.02):
+            continue
+        errors.append(np.abs(c.relative.state(t - 0.02)[1] - truth).max())
     assert len(errors) > 100
     # the largest axis: a few cm/s, the estimates' noise (measured: filter 0.04, reported 0.06), not a lag or a sign
     assert np.median(errors) < 0.08

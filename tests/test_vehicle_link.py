@@ -498,11 +498,9 @@ def _decoded(items) -> list:
     return out
 
 
-def test_hand_decoded_telemetry_equals_pymavlink_on_good_bad_and_split_frames(monkeypatch):
+def test_hand_decoded_telemetry_equals_pymavlink_on_good_bad_and_split_frames():
     """The link decodes its 50-100 Hz telemetry without pymavlink's parser; the result (values, order, counters)
     must be what pymavlink gives, also for corrupt, truncated, foreign and zero-trimmed frames in a stream."""
-    import offboard.link.vehicle_link as vl
-
     ap = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
     other = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
     q = quat_enu_flu_to_ned_frd(attitude_from_tilt(0.1, -0.2, 0.3))
@@ -520,28 +518,18 @@ def test_hand_decoded_telemetry_equals_pymavlink_on_good_bad_and_split_frames(mo
     split = [whole[:7], whole[7:40], whole[40:41], whole[41:]]          # a stream cut inside frames
     chunks = [whole, frames[1] + b"\x00junk" + bytes(bad_crc) + whole, bytes(bad_crc) + whole, *split, whole,
               whole[:-3], whole]
-    def run():
-        link = VehicleLink("pipe:test", 255, 190, 1, wall_clock=lambda: 0.0, transport=_ChunkStream(chunks))
+    def run(hand_decode: bool):
+        link = VehicleLink("pipe:test", 255, 190, 1, wall_clock=lambda: 0.0, transport=_ChunkStream(chunks),
+                           hand_decode=hand_decode)
         items = []
         for _ in chunks:
             items += link.poll()
-        return _decoded(items), vars(link.counters).copy(), dict(link.message_counts)
+        return (_decoded(items), vars(link.counters).copy(), dict(link.message_counts)), link.hand_decoded
 
-    made = []
-
-    class Counted(vl._FastMessage):
-        __slots__ = ()
-
-        def __init__(self, *args) -> None:  # noqa: ANN002
-            made.append(args[0])
-            super().__init__(*args)
-
-    monkeypatch.setattr(vl, "_FastMessage", Counted)
-    fast = run()
-    monkeypatch.setattr(vl, "_FAST_SPECS", {})
-    slow = run()
-    assert fast == slow
-    assert len(made) >= 6 and {"LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "ATTITUDE"} <= set(made)
+    fast, made = run(True)
+    slow, none = run(False)
+    assert fast == slow and not none
+    assert sum(made.values()) >= 6 and {"LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "ATTITUDE"} <= set(made)
     assert sum(1 for it in fast[0] if it[0] == "pos") >= 3 and fast[1]["rx_junk"] > 0
 
 

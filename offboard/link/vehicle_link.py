@@ -241,13 +241,15 @@ class VehicleLink:
         wall_clock: Callable[[], float] = time.monotonic,
         transport: object | None = None,
         component: int = AUTOPILOT_COMPONENT,
+        hand_decode: bool = True,
     ) -> None:
         """Opens (binds) the socket or device only; no waits. ``connection`` as ``udpin:127.0.0.1:14540``.
 
         ``transport`` replaces the one the connection string would open: any stream transport with ``recv()``,
         ``send()``, ``close()`` and ``stream = True`` (the lockstep runner's in-memory pipe); ``connection`` then
         only names the link in logs. ``component``: the peer component whose frames are taken (the autopilot, 1;
-        a docking-latch listener passes :data:`DOCKING_LATCH_COMPONENT`)."""
+        a docking-latch listener passes :data:`DOCKING_LATCH_COMPONENT`). ``hand_decode``: the hot telemetry frames
+        are decoded here rather than by pymavlink's parser (``_fast_split``; False: every frame through pymavlink)."""
         for name, value in (("source_system", source_system), ("source_component", source_component),
                             ("target_system", target_system)):
             if not 1 <= int(value) <= 255:
@@ -292,6 +294,8 @@ class VehicleLink:
         self._ack_counts: dict[int, int] = {}
         self._sent_counts: dict[int, int] = {}
         self._closed = False
+        self._hand_decode = bool(hand_decode)
+        self.hand_decoded: Counter[str] = Counter()   # frames decoded by ``_fast_split``, by message name
 
     # ---- lifecycle -------------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -389,13 +393,14 @@ class VehicleLink:
                 payload += bytes(size - plen)
             t = unpacker.unpack(payload)
             msgs.append(_FastMessage(mtype, data[i + 5], data[i + 6], {name: t[k] for name, k in wire}))
+            self.hand_decoded[mtype] += 1
             i = end
         if i < n:
             msgs.extend(self._parse(data[i:] if i else data))
         return msgs
 
     def _handle_datagram(self, data: bytes, addr: tuple[str, int], out: list[object]) -> None:
-        if self._mav.signing.secret_key is None and self._mav.buf_len() == 0:
+        if self._hand_decode and self._mav.signing.secret_key is None and self._mav.buf_len() == 0:
             msgs = self._fast_split(bytes(data))
         else:
             msgs = self._parse(data)
