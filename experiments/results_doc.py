@@ -582,14 +582,14 @@ every variant crosses the cone by more than 2 deg; they are kept on for the reas
    trial its gate lost the target in the wash (abort, standoff, 38 deg); at 0.1: 0.4 and 2.5 cm/s, no loss. Off
    (circling, constant velocity): without the turn 10/10, 4.77 / 17.98 deg and 10/10, 0.00 / 0.00 deg; with Table I's
    0.02 static 10/10, 0.25 / 2.50, constant velocity 10/10, 1.10 / 11.04, circling 10/10, 6.16 / 60.00 deg. Over
-   seeds 1-20 (probes) the circling target crosses by more than 2 deg in 1 of 20 trials with both, 4 with the turn
-   only, 7 with 0.1 only and 11 with neither.
+   seeds 1-20 (probes, before 12) the circling target crosses by more than 2 deg in 1 of 20 trials with both, 4 with
+   the turn only, 7 with 0.1 only and 11 with neither (with 12 too: 1 of 20).
 12. **A velocity-bias state in the relative track** (`estimator.relative.velocity_bias_std` = 0.015 m/s, a
    Gauss-Markov state over 30 s; `offboard/estimation/relative_track.py`). The estimates' relative velocity, which
    the track fuses with the camera's positions, carries the two vehicles' velocity biases (0.01 m/s each,
    `[sitl.sensors]`); as a state, observable through the camera, it comes out: on the precision case (light, seed 1)
-   the relative velocity's mean error went from -0.012 / -0.025 m/s (x / y) to -0.002 / -0.005 and the relative
-   position's rms error from 7-12 mm to 3 mm. On docking it is no gain: off 10/10, 0.11 / 1.08 deg and 10/10, 0.08 /
+   the relative velocity's mean error went from -0.013 / -0.023 m/s (x / y) to -0.003 / -0.004 and the relative
+   position's rms error from 5-8 mm to 3-5 mm. On docking it is no gain: off 10/10, 0.11 / 1.08 deg and 10/10, 0.08 /
    0.83 deg on these seeds, and over seeds 1-20 6 of 60 moderate trials (static, constant velocity, circling) cross
    by more than 2 deg with it and without it.
 
@@ -597,11 +597,12 @@ One switch was tried and left off: `planner.warm_start_against_disturbance` (the
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
 (static) but 10/10, 8.42 / 50.44 deg (constant velocity) in a probe on the same seeds: no net gain. Also tried and
 left off (probes; the moderate cases over seeds 1-20, "over 2 deg" counts trials of the 60): fusing the velocity
-measurements newer than the last camera frame (`estimator.relative.fuse_newest_velocity`; fresher, noisier: 9 over
-2 deg against 6); the target's reported velocity in the relative track instead of its filter's
-(`estimator.relative.target_velocity = "reported"`: vertical relative-velocity error 0.060 -> 0.050 m/s rms, but the
-precision case docked 0/6 and 0/8 against 2/6 and 2/8); an input-rate cost (`planner.weights.r_rate`, 1 / 1 / 0.01
-up to 100 / 100 / 1: smoother attitude, precision 0/6 at each against 1/6); a glide floor at the height where the
+measurements newer than the last camera frame (`estimator.relative.fuse_newest_velocity`; fresher, noisier: 9 and
+10 over 2 deg, without and with the bias state of 12, against 6); the target's reported velocity in the relative
+track instead of its filter's (`estimator.relative.target_velocity = "reported"`: vertical relative-velocity error
+0.074 -> 0.070 m/s rms on the precision case, seed 1; precision 1/10 either way); an input-rate cost
+(`planner.weights.r_rate`: smoother attitude, body rates median 0.5 -> 0.2 rad/s at 100 / 100 / 1 in a probe before
+11 and 12; precision 0/10 at 10 / 10 / 0.1 against 1/10); a glide floor at the height where the
 lateral error is 27 or 20 deg from the axis (7 and 6 over 2 deg against 6; removed). The chaser's disturbance
 process noise is a trade-off: the precision case docks 12/20 at Table I's 0.5, 5/20 at 1.5 and 4/20 at 5.0, but
 at 1.5 17 of the 60 moderate trials cross by more than 2 deg against 6 at 5.0 (a disturbance estimate noisy on
@@ -622,11 +623,17 @@ seeds 1-20 (probes) 6 of 60 trials of the first three moderate cases do (static 
 circling 1; 2.04 / 14.28, 1.09 / 12.22 and 0.30 / 5.92 deg): not at the capture but seconds before it, inside the
 capture sphere and still too fast to latch, with the chaser 10 cm off the axis at 11-12 cm height while the flying
 target, pushed sideways and down by the wash, rebounds up into it at 0.1-0.3 m/s (static seed 3 and light seed 6).
-The precision case fails on the relative velocity, not the position: the chaser passes through the 5 cm sphere at
-0.15-0.3 m/s. Within 0.2 m the pair oscillates vertically at 0.5-1 Hz (chaser 0.16, target 0.11 m/s std; with the
-wash off 0.08 and 0.03, 4/4 docked with Table I's disturbance noise), and the chaser's disturbance estimate follows
-the 2 cm/s white noise of its telemetry (with that noise off, 5/6 docked in calm air; with Table I's disturbance
-noise 12/20, at the cost of the moderate cases above). The combined
+The precision case fails on the relative velocity, not the position: inside the 5 cm sphere the relative speed is
+0.25-0.36 m/s (quartiles of the 9 failed trials' medians). Within 0.2 m the pair oscillates vertically (chaser 0.16,
+target 0.10 m/s std over the last 10 s, half the chaser's energy at 0.5-1 Hz; with the wash off the target's is
+0.02 and, with Table I's disturbance noise, 9/10 dock), and the chaser's disturbance estimate follows the 2 cm/s
+white noise of its telemetry (with that noise off, 10/10 dock in calm air; with Table I's disturbance noise 12/20,
+at the cost of the moderate cases above). Every number of this section is the emulated flight controller's. Real
+PX4 (`../shared/px4`, both vehicles) in this world, moderate static, seeds 1-3, without the camera (it reports on
+the emulated flight controller's link only): 1/3 docked (4.84 s, 0.00 deg); in the other two neither vehicle's
+preflight handed over within 80 s, because it waits for 1 s within 0.15 m and under 0.10 m/s of the start pose,
+which PX4's position hold does not keep in these gusts (a probe: the realistic case with `autopilot = "px4"` on
+both vehicles, `dock-campaign --workers 1`). The combined
 mismatch in the realistic world (heavier, weaker, attitude loop twice as slow, 60 ms latency of which the
 companion knows 20, attitude noise; measured before the camera): static 0/10 (timeouts, 0 collisions; the chaser
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0

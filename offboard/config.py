@@ -116,8 +116,8 @@ class RelativeTrackConfig(_Strict):
     gate_sigma: float = Field(default=5.0, gt=0)            # detections beyond this many sigma are rejected
     max_age_s: float = Field(default=0.5, gt=0)             # no detection for this long: the track is lost
     # the target's velocity in the relative-velocity measurement: "reported", as in its newest sample (white noise,
-    # no lag), or "filter", the target filter's (smoothed with target_process_accel_std, so it lags a target that
-    # bobs in the wash: 0.08 m/s rms error in z on the precision case)
+    # no lag), or "filter", the target filter's (smoothed with target_process_accel_std). Precision case, light,
+    # seed 1: vertical relative-velocity error 0.070 m/s rms reported, 0.074 filter; both dock 1/10
     target_velocity: Literal["reported", "filter"] = "filter"
     # the estimates' relative velocity is biased (each vehicle's velocity estimate wanders by ~0.01 m/s): the track
     # estimates that bias as a Gauss-Markov state of this std and time constant, observable through the camera's
