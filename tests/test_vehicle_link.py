@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import socket
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -371,6 +372,110 @@ def test_link_loss_is_noticed_and_reconnect_too(link, autopilot):
     assert not link.connected and link.counters.link_losses == 1
     until(lambda items: any(isinstance(i, LinkEvent) and i.connected for i in items), link, autopilot)
     assert link.connected
+
+
+# ---- liveness: any accepted frame of the autopilot keeps the link up, only a heartbeat brings it up --------------
+def _telemetry_messages(ap: MiniAutopilot, t_ms: int) -> list:
+    """One 50 Hz telemetry cycle of the autopilot, no heartbeat: a hand-decoded and a pymavlink-decoded message."""
+    return [ap.mav.local_position_ned_encode(t_ms, 1.0, 2.0, -3.0, 0.0, 0.0, 0.0),
+            ap.mav.sys_status_encode(0, 0, 0, 500, 12000, -1, -1, 0, 0, 0, 0, 0, 0)]
+
+
+def _telemetry(ap: MiniAutopilot, t_ms: int) -> None:
+    for msg in _telemetry_messages(ap, t_ms):
+        ap.mav.send(msg)
+
+
+def _stream(link: VehicleLink, duration_s: float, send: Callable[[int], None]) -> list:
+    """``send`` every 20 ms for ``duration_s`` while polling the link; everything it decoded meanwhile."""
+    items: list = []
+    start = time.monotonic()
+    t_ms = 1000
+    while time.monotonic() - start < duration_s:
+        send(t_ms)
+        time.sleep(0.02)
+        t_ms += 20
+        items.extend(link.poll())
+    return items
+
+
+def _lost(items) -> bool:
+    return any(isinstance(i, LinkEvent) and not i.connected for i in items)
+
+
+@pytest.mark.parametrize("hand_decode", [True, False], ids=["hand-decoded", "pymavlink"])
+def test_link_stays_alive_on_telemetry_when_heartbeats_are_dropped(hand_decode):
+    lk = VehicleLink("udpin:127.0.0.1:0", 245, 191, 1, link_timeout_s=0.6, hand_decode=hand_decode)
+    ap = MiniAutopilot(lk.local_address[1])
+    try:
+        connect(lk, ap)
+        items = _stream(lk, 3 * lk.link_timeout_s, lambda t_ms: _telemetry(ap, t_ms))  # heartbeats all lost
+        assert not _lost(items) and lk.connected and lk.counters.link_losses == 0
+        assert any(isinstance(i, LocalPosition) for i in items) and lk.message_counts["SYS_STATUS"] > 0
+        assert lk.message_counts["HEARTBEAT"] == 1 and lk.status is not None
+    finally:
+        lk.close()
+        ap.close()
+
+
+def test_link_is_lost_when_telemetry_and_heartbeats_both_stop(link, autopilot):
+    connect(link, autopilot)
+    _stream(link, 2 * link.link_timeout_s, lambda t_ms: _telemetry(autopilot, t_ms))
+    last_frame = time.monotonic()
+    items = until(_lost, link, autopilot, heartbeat=False)
+    # counted from the last telemetry frame, not from the heartbeat 1.2 s earlier
+    assert time.monotonic() - last_frame == pytest.approx(link.link_timeout_s, abs=0.2)
+    assert not link.connected and link.counters.link_losses == 1
+    assert not any(isinstance(i, LinkEvent) and i.connected for i in items)
+
+
+def test_after_a_loss_telemetry_alone_does_not_bring_the_link_back_a_heartbeat_does(link, autopilot):
+    connect(link, autopilot)
+    until(_lost, link, autopilot, heartbeat=False)
+    items = _stream(link, 0.3, lambda t_ms: _telemetry(autopilot, t_ms))
+    assert not link.connected and any(isinstance(i, LocalPosition) for i in items)  # decoded, yet no proof of life
+    until(lambda items: any(isinstance(i, LinkEvent) and i.connected for i in items), link, autopilot)
+    assert link.connected and link.counters.link_losses == 1
+
+
+def test_frames_of_other_sources_and_bad_frames_are_not_the_autopilots_proof_of_life(link, autopilot):
+    """While the autopilot is silent, neither another system (the other vehicle), a GCS (255/190), another
+    component of its own system (a docking latch), its own ids from another address, a CRC-failed frame, nor a
+    companion's heartbeat with the autopilot's ids keeps the link up."""
+    connect(link, autopilot)
+    port = link.local_address[1]
+    others = [MiniAutopilot(port, sysid=2), MiniAutopilot(port, sysid=255), MiniAutopilot(port),
+              MiniAutopilot(port)]
+    gcs, latch = others[1], others[2]
+    gcs.mav = mavlink2.MAVLink(_Sink(gcs.sock, gcs.dest), srcSystem=255, srcComponent=190)
+    latch.mav = mavlink2.MAVLink(_Sink(latch.sock, latch.dest), srcSystem=1, srcComponent=25)
+    elsewhere = others[3]  # sysid 1 / compid 1, but not the latched address (its heartbeat would re-latch it
+    # once the link is lost: an autopilot restarted on a new port)
+
+    def send(t_ms: int) -> None:
+        for peer in others:
+            if peer is not elsewhere:
+                peer.heartbeat()
+            _telemetry(peer, t_ms)
+        for msg in [*_telemetry_messages(autopilot, t_ms), autopilot.mav.heartbeat_encode(2, 12, 1, POSCTL, 3)]:
+            frame = bytearray(msg.pack(autopilot.mav))
+            frame[-1] ^= 0x5A  # CRC broken
+            autopilot.sock.sendto(bytes(frame), autopilot.dest)
+        autopilot.mav.send(autopilot.mav.heartbeat_encode(18, 8, 0, 0, 4))  # an onboard controller posing as it
+
+    try:
+        sent_from = time.monotonic()
+        items = _stream(link, 2 * link.link_timeout_s, send)
+    finally:
+        for peer in others:
+            peer.close()
+    assert _lost(items) and not link.connected
+    lost_at = next(i.wall_time for i in items if isinstance(i, LinkEvent) and not i.connected)
+    assert lost_at - sent_from == pytest.approx(link.link_timeout_s, abs=0.2)
+    c = link.counters
+    assert c.rx_other_source > 0 and c.rx_other_address > 0 and c.rx_junk > 0 and c.rx_dropped_bad > 0
+    assert not any(isinstance(i, (LocalPosition, VehicleStatus)) for i in items)
+    assert link.peer_address == ("127.0.0.1", autopilot.port)
 
 
 def test_udpout_link_talks_to_a_bound_autopilot():

@@ -189,8 +189,9 @@ class ChaserCompanion:
         self.plan = None
 
     def _on_link_lost(self) -> None:
-        """No heartbeat for the link timeout: nothing more is commanded (the vehicle's own failsafe holds it);
-        the mission drops back to CONNECT, so it re-enters through WAIT_TARGET and STANDOFF when the link is back."""
+        """Nothing from the autopilot (no heartbeat, no telemetry) for the link timeout: nothing more is commanded
+        (the vehicle's own failsafe holds it); the mission drops back to CONNECT, so it re-enters through WAIT_TARGET
+        and STANDOFF when the link is back."""
         if self.vehicle_time_s is not None:
             self.mission.update(self._mission_inputs(self.vehicle_time_s))
         log.warning("vehicle link lost: no setpoints until it is back (mission %s)", self.mission.phase.value)

@@ -2,7 +2,7 @@
 
 What a companion must do on any MAVLink link to keep it useful (PROTOCOL.md): send its HEARTBEAT at 1 Hz, ask for
 the telemetry streams it needs (by message name) once the autopilot is there, and ask again whenever the autopilot
-may have forgotten them: after a link loss (no heartbeat for the link timeout) and after a reboot (its clock,
+may have forgotten them: after a link loss (nothing from it for the link timeout) and after a reboot (its clock,
 ``time_boot_ms`` of LOCAL_POSITION_NED, went backwards), since a restarted autopilot streams only its own defaults.
 It also carries the mode requests (OFFBOARD, rate-limited in vehicle time; Hold, once) so that a reboot forgets
 them too.

@@ -120,7 +120,8 @@ class StatusText:
 
 @dataclass(frozen=True)
 class LinkEvent:
-    """The autopilot's heartbeat appeared (connected=True) or has been missing for the link timeout (False)."""
+    """The link came up on the autopilot's heartbeat (connected=True), or nothing accepted from the autopilot, heartbeat
+    or telemetry, arrived for the link timeout (False). The rule: ``offboard.link.vehicle_link``'s docstring."""
 
     connected: bool
     wall_time: float

@@ -24,6 +24,16 @@ non-unit quaternion or a thrust outside [0, 1], so nothing invalid ever reaches 
 MAVLink 2 signing: with ``signing_key`` set, outgoing frames are signed and unsigned/badly signed incoming frames
 are dropped and counted (``rx_bad_signature``). The key is 64 hex characters (the 32-byte secret) or any other
 string, which is hashed with SHA-256 into the secret (MAVProxy's ``signing setup <passphrase>`` convention).
+
+Link liveness (``connected``, ``LinkEvent``): a HEARTBEAT from the autopilot brings the link up; while it is up,
+every accepted frame from the autopilot is proof of life, telemetry as much as heartbeats; no accepted frame for
+``link_timeout_s`` = link lost, and only a HEARTBEAT brings it back. "Accepted" = counted in ``rx_ok``: a whole
+frame with a good CRC (and signature, when signing is on) from ``target_system`` / ``component`` at the latched
+address, not refused by ``_decode``. Frames of any other system or component (a GCS, the other vehicle, a docking
+latch), junk and CRC failures prove nothing. Why not heartbeats alone (MAVSDK's rule): they come at 1 Hz, so
+losing two in a row (p = 0.04 on a 20 %-loss radio) ended a healthy link while 50 Hz telemetry from the same
+autopilot kept arriving, and the companion stopped commanding mid-approach. Why a heartbeat to come back: it
+says the peer is an autopilot (and its mode), and it is the one frame allowed to move the latched address.
 """
 
 from __future__ import annotations
@@ -81,7 +91,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 AUTOPILOT_COMPONENT = mavlink2.MAV_COMP_ID_AUTOPILOT1
-LINK_TIMEOUT_S = 2.0  # no heartbeat for this long = link lost
+LINK_TIMEOUT_S = 2.0  # no accepted frame from the autopilot for this long = link lost (module docstring)
 _MAX_DATAGRAMS_PER_POLL = 2000  # bounds one poll's work even under a flood
 _STREAM_BUFFER_LIMIT = 4096  # a stream parser holding more than this without a frame is resynchronised
 
@@ -225,7 +235,7 @@ class _Writer:
 
 class VehicleLink:
     """Owns one MAVLink 2 channel to one autopilot: the transport, pymavlink's parser and encoder, the signing
-    state, the latched peer address, the link counters and the last heartbeat's status.
+    state, the latched peer address, the link counters, the last heartbeat's status and the link's liveness.
 
     Translates, it does not decide: which streams to ask for and when, and when to ask for a mode, belong to the
     ``VehicleSession``; estimation and planning never see a MAVLink message, only the typed ENU/FLU records."""
@@ -287,7 +297,7 @@ class VehicleLink:
         self.message_counts: Counter[str] = Counter()
         self.status: VehicleStatus | None = None
         self.vehicle_time_s: float | None = None
-        self._last_heartbeat_wall = -math.inf
+        self._last_alive_wall = -math.inf  # the autopilot's last proof of life (module docstring: liveness)
         self._was_connected = False
         self._landed_state = 0
         self._acks: dict[int, CommandAck] = {}
@@ -323,8 +333,9 @@ class VehicleLink:
 
     @property
     def connected(self) -> bool:
-        """A heartbeat from target_system compid 1 arrived within the link timeout."""
-        return self._wall() - self._last_heartbeat_wall <= self.link_timeout_s
+        """The link is up: a heartbeat from the autopilot started it and some accepted frame from it (any message,
+        telemetry included) arrived within the link timeout (module docstring: link liveness)."""
+        return self._wall() - self._last_alive_wall <= self.link_timeout_s
 
     # ---- receiving ------------------------------------------------------------------------------------------
     def poll(self) -> list[object]:
@@ -351,7 +362,7 @@ class VehicleLink:
                 log.info("autopilot sysid %d connected from %s", self.target_system, self._peer)
             else:
                 self.counters.link_losses += 1
-                log.warning("autopilot sysid %d: no heartbeat for %.1f s, link lost", self.target_system,
+                log.warning("autopilot sysid %d: nothing from it for %.1f s, link lost", self.target_system,
                             self.link_timeout_s)
             out.append(LinkEvent(connected, self._wall()))
         return out
@@ -411,6 +422,7 @@ class VehicleLink:
             self._mav.buf = bytearray()
             self._mav.buf_index = 0
             self._mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        now = self._wall()  # the arrival time of every frame in this datagram
         for msg in msgs:
             mtype = msg.get_type()
             if mtype.startswith("UNKNOWN"):
@@ -430,13 +442,16 @@ class VehicleLink:
                 self.counters.rx_other_address += 1
                 continue
             try:
-                item = self._decode(msg, mtype)
+                item = self._decode(msg, mtype, now)
             except (ValueError, TypeError, AttributeError) as exc:
                 self.counters.rx_dropped_bad += 1
                 log.debug("dropped %s: %s", mtype, exc)
                 continue
             self.counters.rx_ok += 1
             self.message_counts[mtype] += 1
+            # Liveness (module docstring): any accepted frame keeps an up link up; only a heartbeat brings it up.
+            if now - self._last_alive_wall <= self.link_timeout_s or mtype == "HEARTBEAT":
+                self._last_alive_wall = now
             if item is not None:
                 out.append(item)
 
@@ -454,8 +469,7 @@ class VehicleLink:
             return True
         return False
 
-    def _decode(self, msg: object, mtype: str) -> object | None:
-        now = self._wall()
+    def _decode(self, msg: object, mtype: str, now: float) -> object | None:
         # The 50-100 Hz records on Python floats: ned_to_enu is (y, x, -z) and frd_to_flu (x, -y, -z) (their
         # products by +-1 are exact), the same numbers without numpy's per-call cost
         isfinite = math.isfinite
@@ -488,7 +502,6 @@ class VehicleLink:
         if mtype == "HEARTBEAT":
             if msg.type == MAV_TYPE_ONBOARD_CONTROLLER:  # another companion using the autopilot's ids: not it
                 raise ValueError("heartbeat from an onboard controller")
-            self._last_heartbeat_wall = now
             self.status = self._status(msg.base_mode, msg.custom_mode, msg.system_status, msg.autopilot, now)
             return self.status
         if mtype == "EXTENDED_SYS_STATE":

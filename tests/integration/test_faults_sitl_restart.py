@@ -1,9 +1,9 @@
 """dock-sitl SIGKILLed mid-approach and started again (multi-process, speed factor 1).
 
-The chaser's companion must notice (no heartbeat for the link timeout -> PROGRESS phase "connect", a "link lost"
-log line; the restarted vehicle's clock starts again at 0 -> its estimates and plan are dropped), command nothing
-while the vehicle is gone, and re-enter its mission from the start once the vehicle is back: standoff, approach,
-docked (SITL truth of the restarted simulator).
+The chaser's companion must notice (no frame from the autopilot for the link timeout -> PROGRESS phase "connect",
+a "link lost" log line; the restarted vehicle's clock starts again at 0 -> its estimates and plan are dropped),
+command nothing while the vehicle is gone, and re-enter its mission from the start once the vehicle is back:
+standoff, approach, docked (SITL truth of the restarted simulator).
 """
 
 from __future__ import annotations
