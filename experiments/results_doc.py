@@ -630,10 +630,13 @@ target 0.10 m/s std over the last 10 s, half the chaser's energy at 0.5-1 Hz; wi
 white noise of its telemetry (with that noise off, 10/10 dock in calm air; with Table I's disturbance noise 12/20,
 at the cost of the moderate cases above). Every number of this section is the emulated flight controller's. Real
 PX4 (`../shared/px4`, both vehicles) in this world, moderate static, seeds 1-3, without the camera (it reports on
-the emulated flight controller's link only): 1/3 docked (4.84 s, 0.00 deg); in the other two neither vehicle's
-preflight handed over within 80 s, because it waits for 1 s within 0.15 m and under 0.10 m/s of the start pose,
-which PX4's position hold does not keep in these gusts (a probe: the realistic case with `autopilot = "px4"` on
-both vehicles, `dock-campaign --workers 1`). The combined
+the emulated flight controller's link only): 2/3 docked (4.97 / 6.81 s, 0.00 / 43.60 deg: seed 3 came down 8 cm off
+the axis once before its capture; 0 collisions) with the preflight's window rule (the means of the last 1 s of
+samples within 0.15 m and under 0.10 m/s of the start pose, none beyond 0.3 m). PX4's position hold sits 0.2-0.5 m
+off its setpoint for seconds at a time in these gusts, so the handovers took 2.5-3 s (seed 3), 33 s (seed 1) and,
+in seed 2, 66 s for the chaser and more than 70 s for the target. Before it, with 1 s within 0.15 m and under
+0.10 m/s sample by sample, 1/3 (4.48 s, 0.00 deg): in seeds 1 and 2 neither vehicle handed over within 80 s (a
+probe: the realistic case with `autopilot = "px4"` on both vehicles, `dock-campaign --workers 1`). The combined
 mismatch in the realistic world (heavier, weaker, attitude loop twice as slow, 60 ms latency of which the
 companion knows 20, attitude noise; measured before the camera): static 0/10 (timeouts, 0 collisions; the chaser
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0

@@ -207,8 +207,10 @@ class MissionConfig(_Strict):
     capture_text: str = Field(min_length=1)  # STATUSTEXT fragment the vehicle sends when the latch closes
     geofence_min: Vec3 = Field(default_factory=lambda: [-50.0, -50.0, 0.2])  # ENU box the chaser may fly in, m
     geofence_max: Vec3 = Field(default_factory=lambda: [50.0, 50.0, 30.0])
-    # the preflight's "at the start pose": within this distance and under this speed for 1 s (a vehicle that
-    # holds position less tightly than PX4 in this world, e.g. PX4 SIH's default quad, needs wider ones)
+    # the preflight's "at the start pose" (offboard/app/preflight.py SettleWindow): over the last 1 s of samples,
+    # the mean position within this distance and the mean velocity (net drift) under this speed, no sample farther
+    # than twice this distance (a vehicle that holds position less tightly than PX4 in this world, e.g. PX4 SIH's
+    # default quad, needs wider ones)
     preflight_position_tolerance_m: float = Field(default=0.15, gt=0, le=2.0)
     preflight_speed_tolerance_mps: float = Field(default=0.10, gt=0, le=1.0)
 

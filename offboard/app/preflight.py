@@ -11,9 +11,17 @@ first contact (a heartbeat and a position sample) the preflight decides: armed =
 3. ``GOING_TO_START``: SET_POSITION_TARGET_LOCAL_NED position + yaw (PX4's own position controller in OFFBOARD),
    the setpoint ramped from where the vehicle is to the start pose at ``ramp_speed_mps``; OFFBOARD requested while
    it streams;
-4. ``HANDED_OVER`` once within ``position_tolerance_m`` and slower than ``speed_tolerance_mps`` for ``settle_s``:
-   Hold is requested (``hold_on_handover``), so the vehicle is where the emulated SITL would have booted it,
-   in the state it would have booted it in.
+4. ``HANDED_OVER`` once it has settled at the start pose in OFFBOARD (:class:`SettleWindow`: over the last
+   ``settle_s`` of samples, the mean position within ``position_tolerance_m`` of the start, the mean velocity under
+   ``speed_tolerance_mps`` and no sample farther than ``max_sample_error_factor`` tolerances): Hold is requested
+   (``hold_on_handover``), so the vehicle is where the emulated SITL would have booted it, in the state it would
+   have booted it in.
+
+"Settled" is a rule on a window, not on each sample: a position hold in gusts (real PX4 in the realistic world:
+0.16 m/s median speed, 0.17-0.31 m position std, seconds at a time 0.2-0.5 m off its setpoint) wanders about it
+without ever holding an instantaneous speed bound for long, and a single telemetry sample carries its sensor
+noise. The window's means are what the vehicle is doing on average (where it holds, whether it still drifts); the
+cap on each sample keeps a vehicle still flying through the start pose, or swinging about it, from counting.
 
 Frames: the autopilot's LOCAL_POSITION_NED is relative to where its estimator initialised. For a vehicle found on
 the ground that is its ground start (the scenario's x/y, the hull resting on the ground: the convention the SITL
@@ -28,7 +36,8 @@ from __future__ import annotations
 import enum
 import logging
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -55,9 +64,85 @@ class PreflightPhase(enum.Enum):
 
 
 @dataclass(frozen=True)
+class SettleStats:
+    """What :class:`SettleWindow` saw of its samples against the goal (world ENU)."""
+
+    span_s: float            # newest sample time minus oldest kept
+    samples: int
+    mean_error_m: float      # |mean position - goal|
+    drift_mps: float         # |mean velocity|: the net drift, not the speed of the wander
+    max_error_m: float       # the farthest single sample from the goal
+    settled: bool
+
+    def describe(self) -> str:
+        return (f"mean error {self.mean_error_m:.3f} m, drift {self.drift_mps:.3f} m/s, farthest sample "
+                f"{self.max_error_m:.3f} m over {self.span_s:.2f} s ({self.samples} samples)")
+
+
+@dataclass
+class SettleWindow:
+    """The preflight's "arrived and settled", on the samples of the last ``window_s`` (vehicle time): the window
+    is full (its samples cover ``window_s``, none more than ``max_gap_s`` apart), the MEAN position is within
+    ``position_tolerance_m`` of the goal, the MEAN velocity's norm (net drift) is under ``speed_tolerance_mps``, and
+    no sample is farther than ``max_sample_error_factor`` x ``position_tolerance_m`` from the goal.
+
+    Means are over the samples as they came (unweighted; the companion's samples are evenly spaced). The oldest kept
+    sample is the newest one at or before ``newest - window_s``, so a full window spans at least ``window_s``. A gap
+    longer than ``max_gap_s`` or a clock going backwards (a reboot) starts the window again; a repeated time stamp
+    is ignored."""
+
+    window_s: float
+    position_tolerance_m: float
+    speed_tolerance_mps: float
+    max_gap_s: float = 0.5
+    max_sample_error_factor: float = 2.0
+    _samples: deque[tuple[float, np.ndarray, np.ndarray]] = field(default_factory=deque, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("window_s", "position_tolerance_m", "speed_tolerance_mps", "max_gap_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SettleWindow.{name} must be positive, not {getattr(self, name)}")
+        if not self.max_sample_error_factor >= 1:
+            raise ValueError(f"SettleWindow.max_sample_error_factor must be at least 1 (a sample may be as far as "
+                             f"the mean), not {self.max_sample_error_factor}")
+
+    def reset(self) -> None:
+        self._samples.clear()
+
+    def add(self, t: float, position_enu: np.ndarray, velocity_enu: np.ndarray) -> None:
+        if self._samples:
+            last = self._samples[-1][0]
+            if t == last:
+                return
+            if t < last or t - last > self.max_gap_s:
+                self._samples.clear()
+        self._samples.append((float(t), np.array(position_enu, dtype=float), np.array(velocity_enu, dtype=float)))
+        start = t - self.window_s
+        while len(self._samples) >= 2 and self._samples[1][0] <= start:
+            self._samples.popleft()
+
+    def stats(self, goal_enu: np.ndarray) -> SettleStats:
+        """The window's means against ``goal_enu`` (an empty window: infinitely far, not settled)."""
+        if not self._samples:
+            return SettleStats(0.0, 0, math.inf, math.inf, math.inf, False)
+        goal = np.asarray(goal_enu, dtype=float)
+        p = np.array([s[1] for s in self._samples])
+        v = np.array([s[2] for s in self._samples])
+        span = self._samples[-1][0] - self._samples[0][0]
+        mean_error = float(np.linalg.norm(p.mean(axis=0) - goal))
+        drift = float(np.linalg.norm(v.mean(axis=0)))
+        max_error = float(np.max(np.linalg.norm(p - goal, axis=1)))
+        settled = (span >= self.window_s and mean_error <= self.position_tolerance_m
+                   and drift <= self.speed_tolerance_mps
+                   and max_error <= self.max_sample_error_factor * self.position_tolerance_m)
+        return SettleStats(span, len(self._samples), mean_error, drift, max_error, settled)
+
+
+@dataclass(frozen=True)
 class PreflightSettings:
     """Where to go (world ENU), where the autopilot's local origin is when it boots on the ground, and the
-    tolerances of "arrived"."""
+    tolerances of "arrived and settled" (:class:`SettleWindow`: means over ``settle_s``, each sample within
+    ``max_sample_error_factor`` x ``position_tolerance_m``, no gap over ``settle_max_gap_s``)."""
 
     start_enu: tuple[float, float, float]
     ground_origin_enu: tuple[float, float, float]
@@ -65,11 +150,14 @@ class PreflightSettings:
     position_tolerance_m: float = 0.15
     speed_tolerance_mps: float = 0.10
     settle_s: float = 1.0
+    settle_max_gap_s: float = 0.5
+    max_sample_error_factor: float = 2.0
     healthy_s: float = 1.0
     command_period_s: float = 1.0
     ramp_speed_mps: float = 0.8
     takeoff_done_altitude_m: float = 0.5   # in the air above the origin and back in Hold: the takeoff is done
     hold_on_handover: bool = True
+    report_period_s: float = 10.0          # while it has not settled: the window's numbers in the log this often
 
     @classmethod
     def for_vehicle(cls, cfg: OffboardConfig, name: str, hold_on_handover: bool = True) -> "PreflightSettings":
@@ -103,9 +191,11 @@ class Preflight:
         self.flew = False               # it flew the vehicle up (False when skipped)
         self._first_position_t: float | None = None
         self._last_command_t = -math.inf
-        self._settled_since: float | None = None
+        self._settle = SettleWindow(settings.settle_s, settings.position_tolerance_m, settings.speed_tolerance_mps,
+                                    settings.settle_max_gap_s, settings.max_sample_error_factor)
         self._setpoint: np.ndarray | None = None
         self._last_t: float | None = None
+        self._last_report_t = -math.inf
 
     @property
     def done(self) -> bool:
@@ -138,7 +228,7 @@ class Preflight:
         log.info("preflight %s -> %s at t=%.2f (%s)", self.phase.value, phase.value, t, why)
         self.phase = phase
         self._last_command_t = -math.inf
-        self._settled_since = None
+        self._settle.reset()
 
     def _due(self, t: float) -> bool:
         if t - self._last_command_t >= self.settings.command_period_s:
@@ -207,21 +297,19 @@ class Preflight:
             log.error("preflight setpoint refused: %s", exc)
             return False
         if not status.offboard:
+            self._settle.reset()     # not flown by its setpoints: what it does now is not settling at the start
             if self._due(t):
                 self.link.set_offboard()
             return False
-        near = (float(np.linalg.norm(p - goal)) <= self.settings.position_tolerance_m
-                and float(np.linalg.norm(v)) <= self.settings.speed_tolerance_mps)
-        if not near:
-            self._settled_since = None
-            return False
-        if self._settled_since is None:
-            self._settled_since = t
-        if t - self._settled_since < self.settings.settle_s:
+        self._settle.add(t, p, v)
+        stats = self._settle.stats(goal)
+        if not stats.settled:
+            if t - self._last_report_t >= self.settings.report_period_s:
+                self._last_report_t = t
+                log.info("preflight not settled yet at t=%.2f: %s", t, stats.describe())
             return False
         if self.settings.hold_on_handover:
             self.link.set_hold()
         self.handover_time_s = t
-        self._enter(PreflightPhase.HANDED_OVER, t,
-                    f"at the start pose: {np.round(p, 3)} (goal {goal}), speed {np.linalg.norm(v):.3f} m/s")
+        self._enter(PreflightPhase.HANDED_OVER, t, f"settled at the start pose {goal}: {stats.describe()}")
         return True
