@@ -131,6 +131,14 @@ class RelativeTrackConfig(_Strict):
     fuse_newest_velocity: bool = False
 
 
+class PlannerDisturbanceConfig(_Strict):
+    """``[estimator.planner_disturbance]``: the disturbance the planner holds over its horizon, the chaser filter's
+    estimate smoothed with a dead band (estimation/planner_disturbance.py). Off by default (smoothing_s 0)."""
+
+    smoothing_s: float = Field(default=0.0, ge=0, le=5)   # running mean's time constant, s; 0 = the filter's w
+    deadband: float = Field(default=0.0, ge=0, le=5)      # departures from the mean beyond this pass, m/s^2
+
+
 class EstimatorConfig(_Strict):
     chaser_process_cov: Vec3
     position_noise_std: float = Field(gt=0)
@@ -165,6 +173,7 @@ class EstimatorConfig(_Strict):
     # the config's max_thrust_per_mass as they are (estimation/hover_thrust.py)
     hover_thrust_tau_s: float = Field(default=0.0, ge=0)
     relative: RelativeTrackConfig = Field(default_factory=RelativeTrackConfig)
+    planner_disturbance: PlannerDisturbanceConfig = Field(default_factory=PlannerDisturbanceConfig)
 
 
 class LinkConfig(_Strict):

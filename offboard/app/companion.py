@@ -21,6 +21,7 @@ from offboard.config import OffboardConfig
 from offboard.estimation.chaser_filter import ChaserFilter
 from offboard.estimation.hover_thrust import ThrustScaleEstimator
 from offboard.estimation.latency import advance_state
+from offboard.estimation.planner_disturbance import PlannerDisturbance
 from offboard.estimation.relative_track import RelativeTrack
 from offboard.estimation.target_filter import TargetFilter
 from offboard.estimation.thrust_lag import ThrustLag
@@ -115,6 +116,8 @@ class ChaserCompanion:
         chaser = cfg.vehicles.chaser
         self.thrust_map = ThrustMap(chaser.max_thrust_per_mass, chaser.hover_thrust)
         self.chaser_filter = ChaserFilter(cfg.estimator)
+        pd = cfg.estimator.planner_disturbance
+        self.planner_disturbance = PlannerDisturbance(pd.smoothing_s, pd.deadband)
         self.target_filter = TargetFilter(cfg.estimator)
         m = cfg.mission
         self.mission = Mission(MissionSettings(m.standoff_dwell_s, m.resume_dwell_s))
@@ -180,6 +183,7 @@ class ChaserCompanion:
         """The preflight changed the frame or handed over: the estimates start again from the next sample, as at
         boot (the filter was fed while PX4 flew on its own, with no modelled thrust)."""
         self.chaser_filter.reset()
+        self.planner_disturbance.reset()
         self.target_filter.reset()
         self.thrust_lag.reset()
         if self.thrust_scale is not None:
@@ -202,6 +206,7 @@ class ChaserCompanion:
         has already forgotten its stream and mode requests.)"""
         log.warning("resetting the chaser estimate, plan and target history")
         self.chaser_filter.reset()
+        self.planner_disturbance.reset()
         self.target_filter.reset()
         # The target's samples restart on the new clock too (same publisher epoch, earlier times).
         self.target_feed.validator.reset()
@@ -226,6 +231,8 @@ class ChaserCompanion:
         accel = self._world_accel()
         self.chaser_filter.predict(dt, accel)
         self.chaser_filter.update(sample.position_enu, sample.velocity_enu)
+        if self.chaser_filter.initialised:
+            self.planner_disturbance.update(dt, self.chaser_filter.disturbance)
         if (self.relative is not None and self.cfg.estimator.relative.target_velocity == "filter"
                 and self.chaser_filter.initialised and self.target_filter.initialised):
             # a measurement of the relative velocity (noise velocity_noise_mps): the target filter's own velocity
@@ -368,7 +375,7 @@ class ChaserCompanion:
             roll=roll,
             pitch=pitch,
             a_T=self.thrust_lag.a_T,
-            w=self.chaser_filter.disturbance,
+            w=self.planner_disturbance.value(self.chaser_filter.disturbance),
         )
         estimate = self._delay_compensated(t, estimate)
         start = time.perf_counter()
