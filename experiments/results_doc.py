@@ -50,6 +50,10 @@ CAMPAIGNS = (
                   "(emulated flight controller, with the planner and estimator switches of configs/realistic.toml)"),
     CampaignEntry("realistic_ablation", "configs/campaigns/realistic_ablation.toml",
                   "Realistic world: each planner and estimator switch of configs/realistic.toml off, and all of them"),
+    CampaignEntry("realistic_px4", "configs/campaigns/realistic_px4.toml",
+                  "Realistic world on real PX4: both vehicles on PX4 SITL firmware beside the emulated flight "
+                  "controller, moderate static, without the docking camera (configs/campaigns/realistic_px4.toml)",
+                  needs_px4=True),
     CampaignEntry("mismatch", "configs/campaigns/mismatch.toml",
                   "Plant and model apart (issue 13): the simulated chaser is not what the companion believes, "
                   "old planner and new planner"),
@@ -92,6 +96,7 @@ COMMANDS = [
     ".venv/bin/dock-campaign configs/campaigns/ablation.toml --out runs/ablation",
     ".venv/bin/dock-campaign configs/campaigns/realistic.toml --out runs/realistic",
     ".venv/bin/dock-campaign configs/campaigns/realistic_ablation.toml --out runs/realistic_ablation",
+    ".venv/bin/dock-campaign configs/campaigns/realistic_px4.toml --out runs/realistic_px4 --workers 1   # PX4: ~4 min",
     ".venv/bin/dock-campaign configs/campaigns/mismatch.toml --out runs/mismatch",
     ".venv/bin/dock-campaign configs/campaigns/px4.toml --out runs/px4 --workers 1   # PX4 SITL: ~25 min",
     ".venv/bin/dock-campaign configs/campaigns/px4_held.toml --out runs/px4_held --workers 1   # PX4 SITL: ~10 min",
@@ -606,7 +611,21 @@ track instead of its filter's (`estimator.relative.target_velocity = "reported"`
 lateral error is 27 or 20 deg from the axis (7 and 6 over 2 deg against 6; removed). The chaser's disturbance
 process noise is a trade-off: the precision case docks 12/20 at Table I's 0.5, 5/20 at 1.5 and 4/20 at 5.0, but
 at 1.5 17 of the 60 moderate trials cross by more than 2 deg against 6 at 5.0 (a disturbance estimate noisy on
-the telemetry's white noise against one that lags the gusts).
+the telemetry's white noise against one that lags the gusts). Probes of that trade-off (seeds 1-20 unless said; "over 2 deg" of the
+same 60 moderate trials): in calm air (no wind, wash on) the precision case docks 3/10 at 5.0 and 10/10 at 0.5 (seeds
+1-10), so it is the estimate's noise, not the air. The plans' disturbance changes by about 0.2 m/s^2 rms from one
+replan to the next in calm, light, moderate and severe air alike (0.19 / 0.21 / 0.22 / 0.21, first 3 s of each
+mission), and the planner holds each value over its 2.5 s. The planner's disturbance smoothed with a dead band
+(`estimator.planner_disturbance`, 0.3 s and 0.15 m/s^2; kept as a switch, off): precision 14/20 (19/20 in calm
+air) but 17 of 60 over 2 deg. Disturbance noise 0.5 only while the cone is on: precision 8/20, 28 of 60. An ideal
+accelerometer as a direct measurement of the disturbance (truth acceleration with 0.35 m/s^2 white noise; a probe,
+not in the product): 6 of 60 at 5.0 and at 1.0, precision 1/10 at both (seeds 1-10): fed forward, a fast and
+accurate disturbance does not help either. The chaser turned 45 deg so that its rotors interleave with the
+target's (the target's thrust loss at capture height 31 % -> under 2 %; a probe): precision 9/10 at 0.5 and 2/10 at
+5.0 (seeds 1-10), but at moderate 10, 9 and 8 of 20 over 2 deg (static, flying constant velocity, flying circling):
+0.3-0.6 m above it the target's rotors sit on the steep edge of the chaser's jets and it tilts more (9.7 against 6.6
+deg median in the last 3 s). A target prediction whose vertical velocity fades over 0.5 s: precision 3/20, static
+moderate 7 of 20 over 2 deg. Holding at 0.7 or 0.85 eps_p: 1/10 and 0/10; 60 s instead of 20 s: 5/10.
 
 Together (campaign "realistic", the same seeds as before them): 0 collisions in all 110 trials (before 37 in 90);
 moderate turbulence with the wash on: static 10/10, 1.38 / 13.83 deg (before 9/10, 25.75 / 79.16), constant
@@ -623,20 +642,23 @@ seeds 1-20 (probes) 6 of 60 trials of the first three moderate cases do (static 
 circling 1; 2.04 / 14.28, 1.09 / 12.22 and 0.30 / 5.92 deg): not at the capture but seconds before it, inside the
 capture sphere and still too fast to latch, with the chaser 10 cm off the axis at 11-12 cm height while the flying
 target, pushed sideways and down by the wash, rebounds up into it at 0.1-0.3 m/s (static seed 3 and light seed 6).
-The precision case fails on the relative velocity, not the position: inside the 5 cm sphere the relative speed is
-0.25-0.36 m/s (quartiles of the 9 failed trials' medians). Within 0.2 m the pair oscillates vertically (chaser 0.16,
+The precision case fails on both: after 8 s the failed trials' chaser is inside the 5 cm sphere 0-4 % of the time,
+hovering a mean 0.10-0.17 m above the docking point (the glide levels off 0.02 m above it), and inside it the relative
+speed is 0.25-0.36 m/s (quartiles of the 9 failed trials' medians). Within 0.2 m the pair oscillates vertically (chaser 0.16,
 target 0.10 m/s std over the last 10 s, half the chaser's energy at 0.5-1 Hz; with the wash off the target's is
 0.02 and, with Table I's disturbance noise, 9/10 dock), and the chaser's disturbance estimate follows the 2 cm/s
 white noise of its telemetry (with that noise off, 10/10 dock in calm air; with Table I's disturbance noise 12/20,
-at the cost of the moderate cases above). Every number of this section is the emulated flight controller's. Real
-PX4 (`../shared/px4`, both vehicles) in this world, moderate static, seeds 1-3, without the camera (it reports on
-the emulated flight controller's link only): 2/3 docked (4.97 / 6.81 s, 0.00 / 43.60 deg: seed 3 came down 8 cm off
-the axis once before its capture; 0 collisions) with the preflight's window rule (the means of the last 1 s of
-samples within 0.15 m and under 0.10 m/s of the start pose, none beyond 0.3 m). PX4's position hold sits 0.2-0.5 m
-off its setpoint for seconds at a time in these gusts, so the handovers took 2.5-3 s (seed 3), 33 s (seed 1) and,
-in seed 2, 66 s for the chaser and more than 70 s for the target. Before it, with 1 s within 0.15 m and under
-0.10 m/s sample by sample, 1/3 (4.48 s, 0.00 deg): in seeds 1 and 2 neither vehicle handed over within 80 s (a
-probe: the realistic case with `autopilot = "px4"` on both vehicles, `dock-campaign --workers 1`). The combined
+at the cost of the moderate cases above). Every number above is the emulated flight controller's. Real PX4
+(`../shared/px4`, both vehicles) in this world, moderate static, seeds 1-5, without the camera (it reports on the
+emulated flight controller's link only; table "Realistic world on real PX4"): 5/5 docked, 0 collisions, dock time
+6.39 / 7.59 s, peak cone violation 8.11 / 33.85 deg (seed 3 came down beside the axis once before its capture),
+against 4/5 (one timeout), 3.60 / 14.81 deg on the emulated flight controller on the same seeds without the camera.
+PX4's position hold sits 0.2-0.5 m off its setpoint for seconds at a time in these gusts: with the preflight's
+former rule (1 s within 0.15 m and under 0.10 m/s sample by sample) 1/3 docked in a probe (seeds 1-3; in the other
+two neither vehicle handed over within 80 s), with its window rule (the means of the last 1 s of samples within
+0.15 m and under 0.10 m/s, none beyond twice that) 2/3 (seed 2's target still waiting after 70 s), and with the
+window at 0.3 m (`mission.preflight_position_tolerance_m` in configs/realistic.toml; the mission starts from
+wherever the vehicle is) every vehicle handed over; the missions started 13-41 s into the trials. The combined
 mismatch in the realistic world (heavier, weaker, attitude loop twice as slow, 60 ms latency of which the
 companion knows 20, attitude noise; measured before the camera): static 0/10 (timeouts, 0 collisions; the chaser
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0
