@@ -231,7 +231,7 @@ class ChaserCompanion:
         accel = self._world_accel()
         self.chaser_filter.predict(dt, accel)
         self.chaser_filter.update(sample.position_enu, sample.velocity_enu)
-        if self.chaser_filter.initialised:
+        if self.planner_disturbance.enabled and self.chaser_filter.initialised:
             self.planner_disturbance.update(dt, self.chaser_filter.disturbance)
         if (self.relative is not None and self.cfg.estimator.relative.target_velocity == "filter"
                 and self.chaser_filter.initialised and self.target_filter.initialised):
