@@ -75,3 +75,28 @@ def test_reset_forgets_the_mean_and_non_finite_estimates_are_ignored():
 def test_invalid_settings_are_config_errors_naming_the_key(key, value):
     with pytest.raises(ConfigError, match=f"planner_disturbance.{key}"):
         load_offboard_config("configs/paper.toml", {"estimator": {"planner_disturbance": {key: value}}})
+
+
+def _plan_disturbances(tmp_path, name, overrides):
+    import json
+    from pathlib import Path
+
+    from experiments.lockstep import LockstepTrial
+
+    run_dir = tmp_path / name
+    LockstepTrial(Path("configs/realistic.toml"), 1, run_dir, overrides=overrides).run(duration_s=3.0)
+    rows = [json.loads(line) for line in (run_dir / "offboard" / "offboard.jsonl").read_text().splitlines()]
+    return np.array([r["w"] for r in rows if r.get("kind") == "plan"])
+
+
+def test_the_companion_plans_with_the_conditioned_disturbance(tmp_path):
+    """The same lockstep trial (realistic world, light air, seed 1) with and without the conditioning: the plans'
+    disturbance changes far less from one replan to the next, and its level stays."""
+    light = {"wind": {"dryden": {"intensity": "light"}}}
+    raw = _plan_disturbances(tmp_path, "raw", light)
+    smooth = _plan_disturbances(tmp_path, "smooth", {**light, "estimator": {
+        "planner_disturbance": {"smoothing_s": 0.3, "deadband": 0.15}}})
+    jitter = lambda w: float(np.sqrt(np.mean(np.diff(w, axis=0) ** 2)))   # noqa: E731
+    assert len(raw) > 20 and len(smooth) > 20
+    assert jitter(smooth) < 0.6 * jitter(raw)
+    assert np.allclose(smooth.mean(axis=0), raw.mean(axis=0), atol=0.15)
