@@ -625,7 +625,10 @@ target's (the target's thrust loss at capture height 31 % -> under 2 %; a probe)
 5.0 (seeds 1-10), but at moderate 10, 9 and 8 of 20 over 2 deg (static, flying constant velocity, flying circling):
 0.3-0.6 m above it the target's rotors sit on the steep edge of the chaser's jets and it tilts more (9.7 against 6.6
 deg median in the last 3 s). A target prediction whose vertical velocity fades over 0.5 s: precision 3/20, static
-moderate 7 of 20 over 2 deg. Holding at 0.7 or 0.85 eps_p: 1/10 and 0/10; 60 s instead of 20 s: 5/10.
+moderate 7 of 20 over 2 deg. Holding at 0.7 or 0.85 eps_p: 1/10 and 0/10; at 0 or 0.2: 3/10 and 2/10; 60 s
+instead of 20 s: 5/10. Planning with a cone 5 or 10 deg narrower than the docking cone (constraint tightening; a
+probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, but on the two flying moving targets
+8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
 
 Together (campaign "realistic", the same seeds as before them): 0 collisions in all 110 trials (before 37 in 90);
 moderate turbulence with the wash on: static 10/10, 1.38 / 13.83 deg (before 9/10, 25.75 / 79.16), constant
