@@ -574,7 +574,8 @@ every variant crosses the cone by more than 2 deg; they are kept on for the reas
    the target where the camera sees it (no detection for 0.5 s: the estimates alone). The relative position the
    planner uses is then off truth by a median 8.6 mm (largest axis) against 120 mm from the two estimates
    (tests/test_docking_camera.py, light turbulence, seed 1). Off: 9/10, 6.77 / 43.53 deg and 10/10, 1.77 / 13.18
-   deg. It reports on the emulated flight controller's link only (a PX4 vehicle gets none yet).
+   deg. On a PX4 vehicle it is a MAVLink component of its own (MAV_COMP_ID_CAMERA) on the docking latch's link,
+   stamping its detections on PX4's boot clock (`sitl/docking_camera_device.py`).
 11. **A turning target prediction, and a target filter that follows a flying target** (`estimator.target_turn_window_s`
    = 1.5 s; `estimator.target_process_accel_std` = 0.1 instead of Table I's 0.02; `offboard/estimation/
    target_filter.py`). Replayed on the circling campaign's truth, the straight (fading) prediction ran off along the
@@ -649,8 +650,8 @@ target 0.10 m/s std over the last 10 s, half the chaser's energy at 0.5-1 Hz; wi
 0.02 and, with Table I's disturbance noise, 9/10 dock), and the chaser's disturbance estimate follows the 2 cm/s
 white noise of its telemetry (with that noise off, 10/10 dock in calm air; with Table I's disturbance noise 12/20,
 at the cost of the moderate cases above). Every number above is the emulated flight controller's. Real PX4
-(`../shared/px4`, both vehicles) in this world, moderate static, seeds 1-5, without the camera (it reports on the
-emulated flight controller's link only; table "Realistic world on real PX4"): 5/5 docked, 0 collisions, dock time
+(`../shared/px4`, both vehicles) in this world, moderate static, seeds 1-5, without the camera (table "Realistic
+world on real PX4"): 5/5 docked, 0 collisions, dock time
 6.39 / 7.59 s, peak cone violation 8.11 / 33.85 deg (seed 3 came down beside the axis once before its capture),
 against 4/5 (one timeout), 3.60 / 14.81 deg on the emulated flight controller on the same seeds without the camera.
 PX4's position hold sits 0.2-0.5 m off its setpoint for seconds at a time in these gusts: with the preflight's

@@ -84,7 +84,8 @@ class SensorsConfig(Strict):
 class DockingCameraConfig(Strict):
     """``[sitl.docking_camera]``: a downward camera on one vehicle that sees a fiducial on the other (a relative
     position sensor, as docking and precision-landing systems carry; sitl/wire/docking_camera.py). Off by default.
-    It reports LANDING_TARGET (MAV_FRAME_BODY_FRD) on the carrier's MAVLink links."""
+    It reports LANDING_TARGET (MAV_FRAME_BODY_FRD) on the carrier's MAVLink links (a PX4 carrier: as its own
+    component, MAV_COMP_ID_CAMERA, on the latch link; sitl/docking_camera_device.py)."""
 
     enabled: bool = False
     carrier: Literal["chaser", "target"] = "chaser"   # the vehicle that carries the camera

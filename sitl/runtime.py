@@ -97,7 +97,8 @@ class SitlRuntime:
         run_dir: Path | None = None,
         latch_remote: tuple[str, int] | None = None,
     ) -> None:
-        """``latch_remote``: where the docking latch of PX4 vehicle i reports (port + i; None: nowhere)."""
+        """``latch_remote``: where the docking latch of PX4 vehicle i reports (port + i; None: nowhere); a PX4
+        carrier's docking camera reports there too, as its own component (sitl/docking_camera_device.py)."""
 
         if not speed_factor > 0:
             raise ValueError(f"speed factor must be > 0 (got {speed_factor})")
@@ -135,7 +136,7 @@ class SitlRuntime:
             px4 = {n: (cfg.vehicle(n).sysid, i) for i, n in enumerate(VEHICLE_NAMES)
                    if cfg.vehicle(n).autopilot == "px4"}
             if px4 and latch_remote is not None:
-                self.stack.latch = DockingLatchLinks.open(px4, latch_remote, wire.bind_address)
+                self.stack.attach_devices(DockingLatchLinks.open(px4, latch_remote, wire.bind_address))
         except BaseException:
             if getattr(self, "stack", None) is not None:
                 self.stack.close()

@@ -93,6 +93,9 @@ class SitlStack:
         self._last_capture_announce = -1e18
         # The docking latch's own MAVLink component for PX4 vehicles (sitl/docking_latch.py); set by the runtime.
         self.latch: Any = None
+        # A PX4 carrier's docking camera, its own component on the latch link (sitl/docking_camera_device.py)
+        self.camera_device: Any = None
+        self._seed = int(seed)
         telemetry = TelemetrySettings(
             position_noise_std=cfg.sitl.position_noise_std,
             velocity_noise_std=cfg.sitl.velocity_noise_std,
@@ -107,8 +110,8 @@ class SitlStack:
                 vcfg = cfg.vehicle(name)
                 if vcfg.autopilot != "emulated":   # PX4 owns its MAVLink ports; index still counts it (noise seeds)
                     if cfg.sitl.docking_camera.enabled and cfg.sitl.docking_camera.carrier == name:
-                        log.warning("%s: the docking camera reports on the emulated endpoint only; a %s vehicle "
-                                    "gets none", name, vcfg.autopilot)
+                        log.info("%s: the docking camera reports as its own component on the %s vehicle's latch "
+                                 "link (attach_devices)", name, vcfg.autopilot)
                     for spec in links.get(name, []):
                         log.warning("%s: no SITL endpoint for a %s vehicle; link %s not used", name, vcfg.autopilot,
                                     spec.name)
@@ -147,6 +150,23 @@ class SitlStack:
             close_flight_controllers(self.controllers)   # no PX4 may outlive a stack that failed to build
             raise
 
+    def attach_devices(self, latch: Any) -> None:
+        """The devices of PX4 vehicles on their latch links (``latch``: sitl/docking_latch.py's links): the latch
+        itself, and the docking camera when its carrier is one of them (its own component on the same link)."""
+        self.latch = latch
+        camera = self.cfg.sitl.docking_camera
+        if not camera.enabled or camera.carrier not in latch.links:
+            return
+        from sitl.docking_camera_device import DockingCameraDevice
+
+        names = list(self.controllers)
+        rotor = getattr(self.controllers[camera.carrier], "rotor", None)
+        if rotor is None:   # only a PX4 carrier has a latch link (and its lockstep clock)
+            raise ValueError(f"{camera.carrier}: a docking camera device needs a PX4 flight controller")
+        self.camera_device = DockingCameraDevice.on_latch_link(
+            camera, self.world, latch.links[camera.carrier], self.cfg.vehicle(camera.carrier).sysid,
+            lambda: rotor.time_usec, (self._seed, 0x5117, names.index(camera.carrier)))
+
     @property
     def time_s(self) -> float:
         return float(self.world.time_s)
@@ -168,6 +188,8 @@ class SitlStack:
         self._repeat_capture(now)
         if self.latch is not None:
             self.latch.tick(now)
+        if self.camera_device is not None:
+            self.camera_device.tick(now)
         for endpoint in self.endpoints.values():
             endpoint.emit(now)
 
@@ -235,6 +257,8 @@ class SitlStack:
 
     def link_stats(self) -> list[LinkStats]:
         latch = [] if self.latch is None else self.latch.stats()
+        if self.camera_device is not None:
+            latch.append(self.camera_device.stats())
         return [s for endpoint in self.endpoints.values() for s in endpoint.stats()] + latch
 
     def close(self) -> None:

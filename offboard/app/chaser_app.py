@@ -8,6 +8,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from offboard.app.companion import ChaserCompanion
 from offboard.app.mission import MissionPhase
 from offboard.config import OffboardConfig
@@ -17,7 +19,8 @@ from offboard.app.run_log import RunLog
 from offboard.app.sim_time_logging import VehicleClock
 from offboard.sharing.target_feed import TargetFeed
 from offboard.sharing.target_state import TargetStateValidator
-from offboard.link.vehicle_link import DOCKING_LATCH_COMPONENT, StatusText, VehicleLink
+from offboard.link.vehicle_link import (DOCKING_CAMERA_COMPONENT, DOCKING_LATCH_COMPONENT, RelativeTarget, StatusText,
+                                        VehicleLink)
 from offboard.sharing.zenoh_link import ZenohLink
 
 log = logging.getLogger(__name__)
@@ -41,7 +44,12 @@ def run_chaser(
 
     ``latch_connection``: where the vehicle's docking latch (a MAVLink component of the chaser's system,
     MAV_COMP_ID_USER1) reports a capture with STATUSTEXT, when it is not routed through the autopilot's link (PX4
-    SITL: the latch sends to its own port). Once the preflight is done the chaser declares the liveliness token
+    SITL: the latch sends to its own port). The docking camera of a PX4 vehicle reports on the same link as its own
+    component (MAV_COMP_ID_CAMERA, LANDING_TARGET on the vehicle's boot clock): its detections go into the relative
+    track as the autopilot link's do, and the summary keeps how old each was on arrival against the vehicle time
+    (``device_detection_age_ms``: the camera's latency less the age of the newest telemetry sample;
+    ``device_detection_age_next_ms``: against the next sample's stamp, the latency plus the rest). Once the
+    preflight is done the chaser declares the liveliness token
     ``<prefix>/<chaser_name>/alive``: a moving target starts its motion on it."""
     run_log = RunLog(None if run_dir is None else run_dir / "offboard.jsonl")
     planner = Planner(cfg)  # builds the SOCP pattern and the solver before any socket opens
@@ -54,7 +62,13 @@ def run_chaser(
     )
     latch = None if latch_connection is None else VehicleLink(
         latch_connection, source_system=cfg.link.source_system, source_component=cfg.link.source_component,
-        target_system=cfg.link.target_system, component=DOCKING_LATCH_COMPONENT)
+        target_system=cfg.link.target_system, component=DOCKING_LATCH_COMPONENT,
+        also_components=(DOCKING_CAMERA_COMPONENT,))
+    # device-link detections: the vehicle time (newest telemetry stamp) at arrival minus the exposure stamp, and the
+    # next telemetry stamp after arrival minus it (the two bracket the camera's latency on the vehicle's clock)
+    detection_ages: list[float] = []
+    next_ages: list[float] = []
+    awaiting_next: list[tuple[float, float]] = []   # (exposure stamp, vehicle time at arrival)
     zenoh = ZenohLink(cfg.zenoh)
     summary: dict[str, object] = {}
     ready_declared = False
@@ -68,10 +82,20 @@ def run_chaser(
         captured_wall: float | None = None
         while not stop.is_set():
             companion.step()
+            vt = companion.vehicle_time_s
+            if awaiting_next and vt is not None and vt != awaiting_next[0][1]:
+                if vt > awaiting_next[0][1]:   # (not after a vehicle restart)
+                    next_ages.extend(vt - stamp for stamp, _ in awaiting_next)
+                awaiting_next.clear()
             if latch is not None:
                 for item in latch.poll():
                     if isinstance(item, StatusText):
                         companion.on_status_text(item)
+                    elif isinstance(item, RelativeTarget):
+                        if vt is not None:
+                            detection_ages.append(vt - item.time_boot_s)
+                            awaiting_next.append((item.time_boot_s, vt))
+                        companion.on_detection(item)
             if not ready_declared and companion.preflight.done:
                 zenoh.declare_liveliness(zenoh.alive_key(chaser_name))
                 ready_declared = True
@@ -104,6 +128,12 @@ def run_chaser(
             "link": asdict(link.counters),
             "target_samples": asdict(feed.validator.counters),
         }
+        for key, ages in (("device_detection_age_ms", detection_ages),
+                          ("device_detection_age_next_ms", next_ages)):
+            if ages:
+                ages_ms = [1e3 * a for a in ages]
+                summary[key] = {"n": len(ages_ms), "min": min(ages_ms), "p50": float(np.percentile(ages_ms, 50)),
+                                "max": max(ages_ms)}
         log.info("summary %s", summary)
         run_log.write("summary", **summary)
         return summary

@@ -179,6 +179,11 @@ class ChaserCompanion:
                 self.capture_seen_s = self.vehicle_time_s
             self._captured = True
 
+    def on_detection(self, det: RelativeTarget) -> None:
+        """A docking-camera detection from the vehicle's device link (a camera of its own on the vehicle's MAVLink
+        network, not the autopilot: PX4 vehicles), fused as the autopilot link's detections are."""
+        self._fuse_detection(det)
+
     def _restart_estimates(self) -> None:
         """The preflight changed the frame or handed over: the estimates start again from the next sample, as at
         boot (the filter was fed while PX4 flew on its own, with no modelled thrust)."""

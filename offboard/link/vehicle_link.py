@@ -156,6 +156,8 @@ MAV_FRAME_BODY_FRD = mavlink2.MAV_FRAME_BODY_FRD
 MAV_ESTIMATOR_TYPE_VISION = mavlink2.MAV_ESTIMATOR_TYPE_VISION
 # A docking latch on the vehicle's MAVLink network: a component of the vehicle's system (not the autopilot).
 DOCKING_LATCH_COMPONENT = mavlink2.MAV_COMP_ID_USER1
+# A docking camera as its own device (PX4 vehicles: on the latch's link, sitl/docking_camera_device.py).
+DOCKING_CAMERA_COMPONENT = mavlink2.MAV_COMP_ID_CAMERA
 # SET_POSITION_TARGET_LOCAL_NED type_mask bits (POSITION_TARGET_TYPEMASK): what PX4 is told to ignore.
 _PT_IGNORE_VELOCITY = (mavlink2.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_VY_IGNORE
                        | mavlink2.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
@@ -252,13 +254,15 @@ class VehicleLink:
         transport: object | None = None,
         component: int = AUTOPILOT_COMPONENT,
         hand_decode: bool = True,
+        also_components: tuple[int, ...] = (),
     ) -> None:
         """Opens (binds) the socket or device only; no waits. ``connection`` as ``udpin:127.0.0.1:14540``.
 
         ``transport`` replaces the one the connection string would open: any stream transport with ``recv()``,
         ``send()``, ``close()`` and ``stream = True`` (the lockstep runner's in-memory pipe); ``connection`` then
         only names the link in logs. ``component``: the peer component whose frames are taken (the autopilot, 1;
-        a docking-latch listener passes :data:`DOCKING_LATCH_COMPONENT`). ``hand_decode``: the hot telemetry frames
+        a docking-latch listener passes :data:`DOCKING_LATCH_COMPONENT`); ``also_components``: further components of
+        the same system taken on this link (the vehicle's devices: :data:`DOCKING_CAMERA_COMPONENT`). ``hand_decode``: the hot telemetry frames
         are decoded here rather than by pymavlink's parser (``_fast_split``; False: every frame through pymavlink)."""
         for name, value in (("source_system", source_system), ("source_component", source_component),
                             ("target_system", target_system)):
@@ -269,6 +273,7 @@ class VehicleLink:
         self.source_component = int(source_component)
         self.target_system = int(target_system)
         self.component = int(component)
+        self._components = frozenset((self.component, *(int(c) for c in also_components)))
         self.link_timeout_s = float(link_timeout_s)
         self._wall = wall_clock
         if transport is None:
@@ -435,7 +440,7 @@ class VehicleLink:
                 else:
                     self.counters.rx_junk += 1
                 continue
-            if msg.get_srcSystem() != self.target_system or msg.get_srcComponent() != self.component:
+            if msg.get_srcSystem() != self.target_system or msg.get_srcComponent() not in self._components:
                 self.counters.rx_other_source += 1
                 continue
             if not self._accept_address(addr, mtype):

@@ -14,6 +14,8 @@ import socket
 import subprocess
 from pathlib import Path
 
+import time
+
 import pytest
 
 from sitl.flight.px4.process import Px4NotFoundError, resolve_build_dir
@@ -56,3 +58,15 @@ def px4_processes_under(folder: Path) -> list[str]:
     """Command lines of running PX4 processes whose working folder is under ``folder``."""
     out = subprocess.run(["pgrep", "-af", "px4-sitl/bin/px4|bin/px4 -d"], capture_output=True, text=True).stdout
     return [line for line in out.splitlines() if str(folder) in line]
+
+
+@pytest.fixture
+def px4_free(tmp_path):
+    """PX4 instances 0 and 1 usable (else skip / fail as above); afterwards none of the test's PX4s left."""
+    require_px4()
+    require_free_instances(0, 1)
+    yield
+    deadline = time.monotonic() + 15
+    while px4_processes_under(tmp_path) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert px4_processes_under(tmp_path) == [], "a PX4 process outlived the test"

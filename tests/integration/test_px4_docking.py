@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from px4_support import px4_processes_under, require_free_instances, require_px4
+from px4_support import px4_free  # noqa: F401 - the fixture
 from sitl_udp_harness import REPO
 from experiments.orchestration.demo import (DemoOptions, collision_count, is_capture, pick_ports, run_demo,
                                             start_px4_stack)
@@ -32,17 +32,6 @@ PAPER = REPO / "configs" / "paper.toml"
 CONSTANT_VELOCITY = REPO / "configs" / "constant_velocity.toml"
 COM_OF_LOSS_T = 0.5   # the PX4 airframe's COM_OF_LOSS_T (sitl/flight/px4/airframe.py, from [sitl] com_of_loss_t)
 PX4_MAIN_OFFBOARD = 6
-
-
-@pytest.fixture
-def px4_free(tmp_path):
-    require_px4()
-    require_free_instances(0, 1)
-    yield
-    deadline = time.monotonic() + 15
-    while px4_processes_under(tmp_path) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert px4_processes_under(tmp_path) == [], "a PX4 process outlived the test"
 
 
 def _dock(tmp_path: Path, config: Path, seed: int):
