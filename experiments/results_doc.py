@@ -52,7 +52,8 @@ CAMPAIGNS = (
                   "Realistic world: each planner and estimator switch of configs/realistic.toml off, and all of them"),
     CampaignEntry("realistic_px4", "configs/campaigns/realistic_px4.toml",
                   "Realistic world on real PX4: both vehicles on PX4 SITL firmware beside the emulated flight "
-                  "controller, moderate static, without the docking camera (configs/campaigns/realistic_px4.toml)",
+                  "controller, moderate turbulence, with and without the docking camera "
+                  "(configs/campaigns/realistic_px4.toml)",
                   needs_px4=True),
     CampaignEntry("mismatch", "configs/campaigns/mismatch.toml",
                   "Plant and model apart (issue 13): the simulated chaser is not what the companion believes, "
@@ -96,7 +97,7 @@ COMMANDS = [
     ".venv/bin/dock-campaign configs/campaigns/ablation.toml --out runs/ablation",
     ".venv/bin/dock-campaign configs/campaigns/realistic.toml --out runs/realistic",
     ".venv/bin/dock-campaign configs/campaigns/realistic_ablation.toml --out runs/realistic_ablation",
-    ".venv/bin/dock-campaign configs/campaigns/realistic_px4.toml --out runs/realistic_px4 --workers 1   # PX4: ~4 min",
+    ".venv/bin/dock-campaign configs/campaigns/realistic_px4.toml --out runs/realistic_px4 --workers 1   # PX4: ~30 min",
     ".venv/bin/dock-campaign configs/campaigns/mismatch.toml --out runs/mismatch",
     ".venv/bin/dock-campaign configs/campaigns/px4.toml --out runs/px4 --workers 1   # PX4 SITL: ~25 min",
     ".venv/bin/dock-campaign configs/campaigns/px4_held.toml --out runs/px4_held --workers 1   # PX4 SITL: ~10 min",
@@ -653,16 +654,18 @@ target 0.10 m/s std over the last 10 s, half the chaser's energy at 0.5-1 Hz; wi
 0.02 and, with Table I's disturbance noise, 9/10 dock), and the chaser's disturbance estimate follows the 2 cm/s
 white noise of its telemetry (with that noise off, 10/10 dock in calm air; with Table I's disturbance noise 12/20,
 at the cost of the moderate cases above). Every number above is the emulated flight controller's. Real PX4
-(`../shared/px4`, both vehicles) in this world, moderate static, seeds 1-5, without the camera (table "Realistic
-world on real PX4"): 5/5 docked, 0 collisions, dock time
-6.39 / 7.59 s, peak cone violation 8.11 / 33.85 deg (seed 3 came down beside the axis once before its capture),
-against 4/5 (one timeout), 3.60 / 14.81 deg on the emulated flight controller on the same seeds without the camera.
-PX4's position hold sits 0.2-0.5 m off its setpoint for seconds at a time in these gusts: with the preflight's
-former rule (1 s within 0.15 m and under 0.10 m/s sample by sample) 1/3 docked in a probe (seeds 1-3; in the other
-two neither vehicle handed over within 80 s), with its window rule (the means of the last 1 s of samples within
-0.15 m and under 0.10 m/s, none beyond twice that) 2/3 (seed 2's target still waiting after 70 s), and with the
-window at 0.3 m (`mission.preflight_position_tolerance_m` in configs/realistic.toml; the mission starts from
-wherever the vehicle is) every vehicle handed over; the missions started 13-41 s into the trials. The combined
+(`../shared/px4`, both vehicles; table "Realistic world on real PX4", seeds 1-10, moderate) with the docking camera
+(on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`): static 10/10, 1.51 / 10.83 deg, the
+flying constant-velocity target 10/10, 6.04 / 51.85 deg, the flying circling target 10/10, 14.62 / 64.19 deg; 0
+collisions in the 50 trials. Over 2 deg: 2, 2 and 5 of 10 (on the emulated flight controller, campaign "realistic":
+1, 2 and 1), so for the moving targets the emulator is the upper bound it is meant to be. Without the camera: PX4
+9/10 (one timeout), 13.07 / 46.41 deg, the emulated flight controller 9/10, 6.77 / 43.53 deg. PX4's position hold
+sits 0.2-0.5 m off its setpoint for seconds at a time in these gusts: with the preflight's former rule (1 s within
+0.15 m and under 0.10 m/s sample by sample) 1/3 docked in a probe (seeds 1-3; in the other two neither vehicle
+handed over within 80 s), with its window rule (the means of the last 1 s of samples within 0.15 m and under
+0.10 m/s, none beyond twice that) 2/3 (seed 2's target still waiting after 70 s), and with the window at 0.3 m
+(`mission.preflight_position_tolerance_m` in configs/realistic.toml; the mission starts from wherever the vehicle
+is) every vehicle hands over. The combined
 mismatch in the realistic world (heavier, weaker, attitude loop twice as slow, 60 ms latency of which the
 companion knows 20, attitude noise; measured before the camera): static 0/10 (timeouts, 0 collisions; the chaser
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0
