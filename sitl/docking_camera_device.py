@@ -34,14 +34,13 @@ from sitl.config_realism import DockingCameraConfig
 from sitl.physics.world import World
 from sitl.wire.channel import MavlinkLink, VehicleIdentity
 from sitl.wire.codec import mavlink2
-from sitl.wire.docking_camera import DockingCamera
+from sitl.wire.docking_camera import CAMERA_NOISE_STREAM, DockingCamera, landing_target
 
 log = logging.getLogger(__name__)
 M = mavlink2
 
 DOCKING_CAMERA_COMPONENT = M.MAV_COMP_ID_CAMERA
 HEARTBEAT_PERIOD_S = 1.0
-CAMERA_NOISE_STREAM = 0xCA3E   # as the emulated endpoint's camera (sitl/wire/endpoint.py)
 
 
 class DockingCameraDevice:
@@ -76,20 +75,14 @@ class DockingCameraDevice:
             self._last_heartbeat = now_s
             link.send(link.factory.heartbeat_encode(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                                     M.MAV_STATE_ACTIVE))
-        if camera.due(now_s):
-            camera.expose(now_s, self.world.truth(self.cfg.carrier), self.world.truth(self.cfg.target))
-        ready = camera.ready(now_s)
+        ready = camera.advance(now_s, self.world.truth)
         if not ready:
             return
         boot_now_us = int(self.boot_clock_us())
         for det in ready:
             usec = boot_now_us - int(round((now_s - det.exposure_s) * 1e6))
             self.last_stamp_lag_us = boot_now_us - usec
-            x, y, z = det.position_frd
-            angle_x, angle_y = det.angles
-            link.send(link.factory.landing_target_encode(
-                usec, 0, M.MAV_FRAME_BODY_FRD, angle_x, angle_y, det.distance, 0.0, 0.0, x, y, z,
-                (1.0, 0.0, 0.0, 0.0), M.LANDING_TARGET_TYPE_VISION_FIDUCIAL, 1))
+            link.send(landing_target(link.factory, det, usec))
 
     def stats(self):  # noqa: ANN201 - LinkStats
         return self.link.stats()

@@ -36,7 +36,6 @@ class PlannerDisturbance:
         self.smoothing_s = float(smoothing_s)
         self.deadband = float(deadband)
         self._mean: np.ndarray | None = None
-        self._latest: np.ndarray | None = None
 
     @property
     def enabled(self) -> bool:
@@ -44,7 +43,6 @@ class PlannerDisturbance:
 
     def reset(self) -> None:
         self._mean = None
-        self._latest = None
 
     def update(self, dt: float, w: np.ndarray) -> None:
         """Fold in the filter's estimate after a telemetry sample ``dt`` seconds after the previous one. A
@@ -52,13 +50,12 @@ class PlannerDisturbance:
         w = np.asarray(w, dtype=float).reshape(3)
         if not np.isfinite(w).all():
             return
-        self._latest = w.copy()
         if not self.enabled:
             return
-        if self._mean is None or not (dt > 0.0):
-            self._mean = w.copy() if self._mean is None else self._mean
-            return
-        self._mean = self._mean + min(dt / self.smoothing_s, 1.0) * (w - self._mean)
+        if self._mean is None:
+            self._mean = w.copy()
+        elif dt > 0.0:
+            self._mean = self._mean + min(dt / self.smoothing_s, 1.0) * (w - self._mean)
 
     def value(self, w: np.ndarray) -> np.ndarray:
         """The disturbance for the planner, given the filter's current estimate ``w`` (returned as it is when

@@ -30,8 +30,12 @@ import numpy as np
 
 from sitl.config_realism import DockingCameraConfig
 from sitl.physics.truth import VehicleTruth
+from sitl.wire.codec import mavlink2
 
-__all__ = ["DockingCamera", "Detection", "relative_body_frd"]
+__all__ = ["CAMERA_NOISE_STREAM", "DockingCamera", "Detection", "landing_target", "relative_body_frd"]
+
+# the camera's own noise stream under the carrier's noise seed (the same on the emulated endpoint and a PX4 device)
+CAMERA_NOISE_STREAM = 0xCA3E
 
 
 @dataclass(frozen=True)
@@ -98,9 +102,26 @@ class DockingCamera:
         self.detections += 1
         self._pending.append(Detection(now_s, (float(meas[0]), float(meas[1]), float(meas[2]))))
 
+    def advance(self, now_s: float, truth) -> list[Detection]:  # noqa: ANN001 - name -> VehicleTruth
+        """One tick of whoever carries the camera: a frame if one is due (from truth now), then the detections
+        whose latency has passed (``truth``: the world's truth by vehicle name)."""
+        if self.due(now_s):
+            self.expose(now_s, truth(self.cfg.carrier), truth(self.cfg.target))
+        return self.ready(now_s)
+
     def ready(self, now_s: float) -> list[Detection]:
         """Detections whose latency has passed, oldest first."""
         out: list[Detection] = []
         while self._pending and self._pending[0].exposure_s + self.cfg.latency_s <= now_s + 1e-9:
             out.append(self._pending.popleft())
         return out
+
+
+def landing_target(factory, det: Detection, time_usec: int):  # noqa: ANN001, ANN201 - pymavlink encoder, message
+    """A detection as MAVLink LANDING_TARGET: body FRD position (valid), its angles and distance, vision fiducial,
+    ``time_usec`` the exposure on the carrier's boot clock."""
+    angle_x, angle_y = det.angles
+    x, y, z = det.position_frd
+    return factory.landing_target_encode(time_usec, 0, mavlink2.MAV_FRAME_BODY_FRD, angle_x, angle_y, det.distance,
+                                         0.0, 0.0, x, y, z, (1.0, 0.0, 0.0, 0.0),
+                                         mavlink2.LANDING_TARGET_TYPE_VISION_FIDUCIAL, 1)

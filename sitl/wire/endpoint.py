@@ -26,7 +26,7 @@ from sitl.physics.truth import VehicleTruth
 from sitl.wire import frames
 from sitl.wire.channel import LinkStats, MavlinkLink, VehicleIdentity
 from sitl.wire.codec import MAVLinkMessage, mavlink2
-from sitl.wire.docking_camera import DockingCamera
+from sitl.wire.docking_camera import CAMERA_NOISE_STREAM, DockingCamera, landing_target
 from sitl.wire.sensor_errors import DelayLine
 from sitl.wire.telemetry import Telemetry, TelemetrySettings
 from sitl.wire.time_place import VehicleTimePlace
@@ -94,7 +94,7 @@ class VehicleEndpoint:
         sensors = settings.telemetry.sensors
         self._delay = DelayLine(sensors.latency_s) if sensors is not None and sensors.latency_s > 0 else None
         self.camera = (None if settings.camera is None
-                       else DockingCamera(settings.camera, np.random.default_rng([*noise_seed, 0xCA3E])))
+                       else DockingCamera(settings.camera, np.random.default_rng([*noise_seed, CAMERA_NOISE_STREAM])))
         self._builders = self.telemetry.builders
         self._param_names = [name for name, _ in settings.params]
         self._params = dict(settings.params)
@@ -407,17 +407,11 @@ class VehicleEndpoint:
         """The docking camera's frame, if one is due (from truth now), and the detections whose latency passed."""
         camera = self.camera
         assert camera is not None
-        if camera.due(now_s):
-            camera.expose(now_s, self.world.truth(self.identity.name), self.world.truth(camera.cfg.target))
-        for det in camera.ready(now_s):
-            angle_x, angle_y = det.angles
-            x, y, z = det.position_frd
+        for det in camera.advance(now_s, self.world.truth):
             usec = self.time_place.time_boot_ns(det.exposure_s) // 1000
             for link in self.links:
                 link.now_s = now_s
-                link.send(link.factory.landing_target_encode(
-                    usec, 0, M.MAV_FRAME_BODY_FRD, angle_x, angle_y, det.distance, 0.0, 0.0, x, y, z,
-                    (1.0, 0.0, 0.0, 0.0), M.LANDING_TARGET_TYPE_VISION_FIDUCIAL, 1))
+                link.send(landing_target(link.factory, det, usec))
 
     def announce(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT on every link (PX4 prefixes nothing; 50 characters is the field's size)."""
