@@ -665,7 +665,9 @@ sits 0.2-0.5 m off its setpoint for seconds at a time in these gusts: with the p
 handed over within 80 s), with its window rule (the means of the last 1 s of samples within 0.15 m and under
 0.10 m/s, none beyond twice that) 2/3 (seed 2's target still waiting after 70 s), and with the window at 0.3 m
 (`mission.preflight_position_tolerance_m` in configs/realistic.toml; the mission starts from wherever the vehicle
-is) every vehicle hands over. The combined
+is) every vehicle hands over. The precision case on PX4 with the camera (`configs/campaigns/realistic_px4_precision.toml`,
+seeds 1-5, a probe): 5/5 docked, one collision (seed 3, which also crossed the cone by 117.5 deg), against 1/10 on the
+emulated flight controller: for this case the emulator is the harder plant, not an upper bound. The combined
 mismatch in the realistic world (heavier, weaker, attitude loop twice as slow, 60 ms latency of which the
 companion knows 20, attitude noise; measured before the camera): static 0/10 (timeouts, 0 collisions; the chaser
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0
