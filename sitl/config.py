@@ -84,6 +84,9 @@ class PositionGains(_Strict):
     pos_p: PosVec3 = [2.0, 2.0, 2.5]
     vel_p: PosVec3 = [4.0, 4.0, 5.0]
     vel_i: NonNegVec3 = [2.0, 2.0, 2.0]
+    # D on the measured velocity's derivative, low-passed (PX4 MPC_XY_VEL_D_ACC / MPC_Z_VEL_D_ACC, MPC_VELD_LP)
+    vel_d: NonNegVec3 = [0.0, 0.0, 0.0]
+    vel_d_lp_hz: float = Field(default=5.0, gt=0)
     vel_i_limit: float = Field(default=2.0, gt=0)      # m/s^2
     max_speed_xy: float = Field(default=2.0, gt=0)
     max_speed_z: float = Field(default=1.0, gt=0)

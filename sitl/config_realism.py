@@ -58,10 +58,15 @@ class GroundEffectConfig(Strict):
 
 
 class BiasConfig(Strict):
-    """A first-order Gauss-Markov bias per axis: stationary std and correlation time."""
+    """Two first-order Gauss-Markov errors per axis, each a stationary std and a correlation time: a slowly
+    wandering bias (the aiding sensor's offset: GNSS, vision) and the navigation filter's own error, correlated
+    over about a second (what an EKF's output carries instead of white noise: PX4 EKF2's measured against truth,
+    ``experiments/estimate_errors.py``)."""
 
     bias_std: float = Field(default=0.0, ge=0)
     bias_tau_s: float = Field(default=300.0, gt=0)
+    filter_error_std: float = Field(default=0.0, ge=0)
+    filter_error_tau_s: float = Field(default=1.5, gt=0)
 
 
 class AttitudeErrorConfig(Strict):

@@ -96,3 +96,61 @@ def test_attitude_noise_and_bias_on_attitude_messages():
         assert abs(roll.mean()) > 0.01 or abs(pitch.mean()) > 0.01        # a bias (drawn, std 0.5 deg)
         quats = _messages(sim, "target", 0.5, "ATTITUDE_QUATERNION")
         assert quats and all(abs(m.q1) < 0.9999999 for _, m in quats)    # not exactly level either
+
+
+def test_filter_error_is_a_second_faster_gauss_markov_added_to_the_bias():
+    cfg = SensorsConfig.model_validate({
+        "position": {"bias_std": 0.05, "bias_tau_s": 200.0, "filter_error_std": 0.01, "filter_error_tau_s": 1.5},
+        "velocity": {"filter_error_std": 0.008, "filter_error_tau_s": 1.0}})
+    assert SensorErrors.active(cfg)
+    errs = SensorErrors(cfg, np.random.default_rng(5))
+    pos, fast, vel = [], [], []
+    for k in range(1, 100_001):
+        errs.advance(k * 0.02)
+        pos.append(errs.position_error())
+        fast.append(errs.position_filter.value.copy())
+        vel.append(errs.velocity_error())
+    pos, fast, vel = np.array(pos), np.array(fast), np.array(vel)
+    assert fast.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
+    assert vel.std(axis=0) == pytest.approx([0.008] * 3, rel=0.1)        # no velocity bias: the filter error alone
+    lag = int(1.5 / 0.02)
+    assert np.corrcoef(fast[:-lag, 1], fast[lag:, 1])[0, 1] == pytest.approx(math.exp(-1.0), abs=0.06)
+    # the reported error is the sum: the slow bias (std 0.05 over 200 s) shows as what the fast part leaves over
+    slow = pos - fast
+    assert np.abs(np.diff(slow, axis=0)).max() < 0.005 and slow.std() > 0.01
+    # the filter error is smooth: step to step it moves far less than a white noise of its size would
+    # (a first-order process of this std and 1/e time would step 0.16 std per 20 ms)
+    assert np.diff(fast, axis=0).std() < 0.01 * 0.06
+
+
+def test_filter_error_off_keeps_the_bias_only_noise_sequence():
+    """A profile without filter errors draws exactly what it drew before they existed."""
+    base = SensorsConfig.model_validate({"position": {"bias_std": 0.03, "bias_tau_s": 60.0}})
+    a, b = SensorErrors(base, np.random.default_rng(7)), SensorErrors(base, np.random.default_rng(7))
+    rng = np.random.default_rng(7)
+    ref = rng.standard_normal(3) * 0.03        # the position bias's stationary draw, as before
+    assert a.position.value == pytest.approx(ref)
+    for k in range(1, 50):
+        a.advance(k * 0.02)
+        b.advance(k * 0.02)
+    assert np.array_equal(a.position_error(), a.position.value)
+    assert np.array_equal(a.position_error(), b.position_error())
+
+
+def test_filter_error_config_errors_name_the_key():
+    with pytest.raises(SitlConfigError, match=r"sitl\.sensors\.position\.filter_error_std"):
+        load_sitl_config(PAPER, {"sitl": {"sensors": {"position": {"filter_error_std": -0.01}}}})
+    with pytest.raises(SitlConfigError, match=r"sitl\.sensors\.velocity\.filter_error_tau_s"):
+        load_sitl_config(PAPER, {"sitl": {"sensors": {"velocity": {"filter_error_tau_s": 0.0}}}})
+
+
+def test_filter_error_reaches_local_position_ned():
+    over = {"wind": {"sigma": 0.0}, "scenario": {"target_disturbance_std": 0.0},
+            "sitl": {"position_noise_std": 0.0, "velocity_noise_std": 0.0,
+                     "sensors": {"position": {"filter_error_std": 0.02, "filter_error_tau_s": 0.5}}}}
+    cfg = load_sitl_config(PAPER, over)
+    with LockstepSitl(cfg, 3) as sim:
+        msgs = _messages(sim, "target", 6.0, "LOCAL_POSITION_NED")   # a level target held still: the error alone
+        x = np.array([m.x for _, m in msgs])
+        assert 0.008 < x.std() < 0.04                                # the filter error, std 0.02
+        assert np.diff(x).std() < 0.4 * x.std()                      # correlated, not white

@@ -6,6 +6,13 @@
   Models, Estimation and Control* vol. 1, 1979, sec. 4.11; Farrell, *Aided Navigation*, 2008, sec. 4.9). It starts
   drawn from its stationary distribution. Position and velocity biases are in world ENU; the attitude bias is a
   small body rotation (rotation vector, FLU).
+- Filter error: a second, faster Gauss-Markov process per axis on position and velocity (``filter_error_std``,
+  ``filter_error_tau_s``, its 1/e time), of second order (a first-order process through a lag of the same time
+  constant; Maybeck vol. 1 sec. 4.11): a navigation filter's output is smooth, its error the filter's lag behind
+    what the IMU and the aiding sensor tell it, not white noise per message and not a first-order process's steps.
+  Measured on PX4 EKF2 in our PX4 SITL against truth (``experiments/estimate_errors.py``, moderate turbulence):
+  position and velocity errors of about 1 cm and 1 cm/s with 1/e times of 1.1-1.7 s over whole flights, and a
+  white part under 0.1 mm and 0.25 mm/s per 8 ms sample.
 - White noise per message: on position and velocity the existing ``sitl.position_noise_std`` /
   ``velocity_noise_std`` (per link, unchanged); on attitude ``attitude.noise_deg`` per axis as a body rotation.
 - Latency: every message carries the state of ``latency_s`` ago (:class:`DelayLine`, a short ring of truth
@@ -43,6 +50,29 @@ class _GaussMarkov3:
         self.value = np.array((a * v0 + c * n[0], a * v1 + c * n[1], a * v2 + c * n[2]))
 
 
+class _SmoothGaussMarkov3:
+    """A second-order Gauss-Markov error per axis: a first-order one passed through a first-order lag of the same
+    time constant T. Unlike the first-order process its path is smooth (no white part step to step), as a
+    filter's output error is. Correlation (1 + t/T) exp(-t/T); ``tau`` is its 1/e time, T = tau / 2.1462."""
+
+    _ONE_OVER_E = 2.1462       # x with (1 + x) exp(-x) = exp(-1)
+
+    def __init__(self, std: float, tau: float, rng: np.random.Generator) -> None:
+        self.std = float(std)
+        self._T = float(tau) / self._ONE_OVER_E
+        # equal time constants: the lag's output has the input's variance / 2, and covariance with it of the same
+        # size, so it starts drawn from the stationary joint distribution: half the input plus std / sqrt(2)
+        self._drive = _GaussMarkov3(self.std * math.sqrt(2.0), self._T, rng)
+        self.value = (self._drive.value / 2.0 + rng.standard_normal(3) * (self.std / math.sqrt(2.0))
+                      if self.std > 0 else np.zeros(3))
+
+    def advance(self, dt: float, n) -> None:  # noqa: ANN001 - three standard normals
+        if self.std <= 0 or dt <= 0:
+            return
+        self._drive.advance(dt, n)
+        self.value = self.value + (self._drive.value - self.value) * (1.0 - math.exp(-dt / self._T))
+
+
 def rotate_body(q: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
     """q (w, x, y, z) composed with the body rotation ``rotvec`` (rad): q * exp(rotvec / 2)."""
     rotvec = np.asarray(rotvec, dtype=float)
@@ -67,6 +97,12 @@ class SensorErrors:
         self.position = _GaussMarkov3(cfg.position.bias_std, cfg.position.bias_tau_s, rng)
         self.velocity = _GaussMarkov3(cfg.velocity.bias_std, cfg.velocity.bias_tau_s, rng)
         self.attitude = _GaussMarkov3(math.radians(cfg.attitude.bias_deg), cfg.attitude.bias_tau_s, rng)
+        self.position_filter = _SmoothGaussMarkov3(cfg.position.filter_error_std, cfg.position.filter_error_tau_s,
+                                                   rng)
+        self.velocity_filter = _SmoothGaussMarkov3(cfg.velocity.filter_error_std, cfg.velocity.filter_error_tau_s,
+                                                   rng)
+        # drawn only when on, so a profile without them keeps its noise sequence
+        self._filtered = cfg.position.filter_error_std > 0 or cfg.velocity.filter_error_std > 0
         self._att_noise = math.radians(cfg.attitude.noise_deg)
         self._t: float | None = None
         # This stream's normals drawn a block at a time and handed out in order: numpy's generator yields the same
@@ -85,17 +121,29 @@ class SensorErrors:
     @staticmethod
     def active(cfg: SensorsConfig) -> bool:
         return (cfg.position.bias_std > 0 or cfg.velocity.bias_std > 0 or cfg.attitude.bias_deg > 0
-                or cfg.attitude.noise_deg > 0)
+                or cfg.attitude.noise_deg > 0 or cfg.position.filter_error_std > 0
+                or cfg.velocity.filter_error_std > 0)
 
     def advance(self, now_s: float) -> None:
         if self._t is not None:
             dt = now_s - self._t
             if dt > 0:
-                n = self._draw(9)
+                n = self._draw(15 if self._filtered else 9)
                 self.position.advance(dt, n[0:3])
                 self.velocity.advance(dt, n[3:6])
                 self.attitude.advance(dt, n[6:9])
+                if self._filtered:
+                    self.position_filter.advance(dt, n[9:12])
+                    self.velocity_filter.advance(dt, n[12:15])
         self._t = now_s
+
+    def position_error(self) -> np.ndarray:
+        """The reported position's error now (world ENU, m): bias + filter error."""
+        return self.position.value + self.position_filter.value if self._filtered else self.position.value
+
+    def velocity_error(self) -> np.ndarray:
+        """The reported velocity's error now (world ENU, m/s): bias + filter error."""
+        return self.velocity.value + self.velocity_filter.value if self._filtered else self.velocity.value
 
     def attitude_error(self) -> np.ndarray:
         """This message's attitude error (bias + white noise), body rotation vector, rad."""

@@ -181,8 +181,8 @@ class Telemetry:
         p = np.asarray(truth.position, dtype=float)
         v = np.asarray(truth.velocity, dtype=float)
         if self.errors is not None:
-            p = p + self.errors.position.value
-            v = v + self.errors.velocity.value
+            p = p + self.errors.position_error()
+            v = v + self.errors.velocity_error()
         # relative to this vehicle's own estimator origin, not the world's
         pos, vel = self.time_place.local_ned(p, v)
         if s.position_noise_std > 0 or s.velocity_noise_std > 0:

@@ -1,6 +1,11 @@
 """PX4-like position controller for Hold and Land, in ENU: position P -> velocity PID -> acceleration ->
 attitude (body z along the specific-thrust vector, start heading kept) + normalised collective thrust.
 
+PX4's structure (PositionControl: P on position, PI on velocity, D on the measured velocity's low-passed
+derivative); its default gains are MPC_XY_P 0.95, MPC_Z_P 1.0, MPC_XY_VEL_P/I/D_ACC 1.8 / 0.4 / 0.2, MPC_Z_VEL_P/I/D
+4.0 / 2.0 / 0 (read from our PX4 build's ULog). ``configs/realistic.toml`` flies them; ``paper.toml`` keeps the stiffer
+gains its reproduction ran with.
+
 Land = the same loops with the vertical position loop replaced by a constant descent speed; touchdown is
 detected by the world (ground contact, low speed) and then the thrust is cut.
 """
@@ -53,6 +58,9 @@ class PositionController:
         self._kp = tuple(gains.pos_p)
         self._kv = tuple(gains.vel_p)
         self._ki = tuple(gains.vel_i)
+        self._kd = tuple(gains.vel_d)
+        self._d_on = any(k > 0.0 for k in self._kd)
+        self._d_alpha = 1.0 - math.exp(-2.0 * math.pi * gains.vel_d_lp_hz * dt)   # first-order low-pass per step
         self._grav = gravity
         self._amax = max_thrust_per_mass
         self._tan_tilt = math.tan(math.radians(gains.max_tilt_deg))
@@ -66,6 +74,19 @@ class PositionController:
 
     def reset(self) -> None:
         self._ix = self._iy = self._iz = 0.0
+        self._v_prev: tuple[float, float, float] | None = None
+        self._ax = self._ay = self._az = 0.0   # the velocity's low-passed derivative, for the D term
+
+    def _velocity_derivative(self, v) -> tuple[float, float, float]:
+        prev = self._v_prev
+        v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
+        self._v_prev = (v0, v1, v2)
+        if prev is not None:
+            a, k = self._d_alpha, 1.0 / self._dt
+            self._ax += a * ((v0 - prev[0]) * k - self._ax)
+            self._ay += a * ((v1 - prev[1]) * k - self._ay)
+            self._az += a * ((v2 - prev[2]) * k - self._az)
+        return self._ax, self._ay, self._az
 
     def update(self, p, v, p_sp, yaw: float, descend: bool = False,
                v_ff: tuple[float, float, float] | None = None) -> tuple[tuple[float, float, float, float], float]:
@@ -99,6 +120,11 @@ class PositionController:
         i = self._iz + ki[2] * ez * dt
         self._iz = i = i if -m <= i <= m else (m if i > 0.0 else -m)
         fz = kv[2] * ez + i + self._grav
+        if self._d_on:
+            # PX4's D acts on the measured velocity's derivative, not on the error (no kick on a setpoint step)
+            kd = self._kd
+            ax, ay, az = self._velocity_derivative(v)
+            fx, fy, fz = fx - kd[0] * ax, fy - kd[1] * ay, fz - kd[2] * az
         if fz < self._fz_min:                        # never command thrust downward
             fz = self._fz_min
         fh2 = fx * fx + fy * fy
