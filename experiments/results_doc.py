@@ -50,10 +50,16 @@ CAMPAIGNS = (
                   "(emulated flight controller, with the planner and estimator switches of configs/realistic.toml)"),
     CampaignEntry("realistic_ablation", "configs/campaigns/realistic_ablation.toml",
                   "Realistic world: each planner and estimator switch of configs/realistic.toml off, and all of them"),
+    CampaignEntry("realistic_plant", "configs/campaigns/realistic_plant.toml",
+                  "Realistic world: the emulated vehicle before it was measured against PX4 (the paper's white "
+                  "estimate noise, paper.toml's stiff Hold), each step undone alone and both"),
     CampaignEntry("realistic_px4", "configs/campaigns/realistic_px4.toml",
                   "Realistic world on real PX4: both vehicles on PX4 SITL firmware beside the emulated flight "
                   "controller, moderate turbulence, with and without the docking camera "
                   "(configs/campaigns/realistic_px4.toml)",
+                  needs_px4=True),
+    CampaignEntry("realistic_px4_precision", "configs/campaigns/realistic_px4_precision.toml",
+                  "Realistic world on real PX4: the precision case (eps 0.05 m / 0.05 m/s, light, wash on, camera)",
                   needs_px4=True),
     CampaignEntry("mismatch", "configs/campaigns/mismatch.toml",
                   "Plant and model apart (issue 13): the simulated chaser is not what the companion believes, "
@@ -78,7 +84,7 @@ CAMPAIGNS = (
                   needs_px4=True),
 )
 # campaigns whose rows switch things off on purpose: not counted in the no-collision goal
-_ABLATIONS = frozenset({"ablation", "realistic_ablation"})
+_ABLATIONS = frozenset({"ablation", "realistic_ablation", "realistic_plant"})
 # (source under --runs, name under docs/img, caption)
 FIGURES = (
     ("scenarios/figures/00-static-target/fig3_panels.png", "results_static_fig3.png",
@@ -97,7 +103,10 @@ COMMANDS = [
     ".venv/bin/dock-campaign configs/campaigns/ablation.toml --out runs/ablation",
     ".venv/bin/dock-campaign configs/campaigns/realistic.toml --out runs/realistic",
     ".venv/bin/dock-campaign configs/campaigns/realistic_ablation.toml --out runs/realistic_ablation",
+    ".venv/bin/dock-campaign configs/campaigns/realistic_plant.toml --out runs/realistic_plant",
     ".venv/bin/dock-campaign configs/campaigns/realistic_px4.toml --out runs/realistic_px4 --workers 1   # PX4: ~30 min",
+    ".venv/bin/dock-campaign configs/campaigns/realistic_px4_precision.toml --out runs/realistic_px4_precision "
+    "--workers 1   # PX4: ~5 min",
     ".venv/bin/dock-campaign configs/campaigns/mismatch.toml --out runs/mismatch",
     ".venv/bin/dock-campaign configs/campaigns/px4.toml --out runs/px4 --workers 1   # PX4 SITL: ~25 min",
     ".venv/bin/dock-campaign configs/campaigns/px4_held.toml --out runs/px4_held --workers 1   # PX4 SITL: ~10 min",
@@ -363,6 +372,10 @@ def _robust_goals(results: dict[str, CampaignResults]) -> list[GoalCheck]:
         precision = [c for c in re_.cases if c.label.startswith("precision")]
         if precision:
             out.append(_pooled_goal("realistic precision (eps 0.05): >= 90 % docked", precision, 0.90, None))
+    rp = results.get("realistic_px4_precision")
+    if rp is not None and rp.cases:
+        out.append(_pooled_goal("realistic precision (eps 0.05) on real PX4, camera: >= 90 % docked", list(rp.cases),
+                                0.90, None))
     return out
 
 
@@ -516,7 +529,8 @@ collisions; 37 collisions in its 90 trials). Six planner and estimator switches,
 target prediction (11) and a velocity-bias state in the relative track (12), all off in `configs/paper.toml` and on
 in `configs/realistic.toml`; `configs/campaigns/realistic_ablation.toml` turns
 each off alone on the moderate, wash-on static and constant-velocity cases (below, "off:" docked, peak cone
-violation mean / max, static then constant-velocity, measured with all the others on; all on: 10/10, 1.38 /
+violation mean / max, static then constant-velocity, measured with all the others on, on the emulated vehicle before
+the two steps of the next paragraph; all on: 10/10, 1.38 /
 13.83 deg and 10/10, 0.00 / 0.00 deg; the planner before them all: 10/10, 24.21 / 77.53 deg, 3 collisions and
 10/10, 57.56 / 105.18 deg, 11 collisions). No tolerance changed (eps_p, eps_v, the cone and the margins are the
 configured ones). On these seeds several switches are no longer a clear gain: without the capture hold (5) the
@@ -524,6 +538,44 @@ static case's maximum is lower and the constant-velocity case worse; without the
 hover-thrust estimate (9) both cases are about as good; without the velocity-bias state (12) both are better here
 (and the same over seeds 1-20). Each difference is one or two trials, and over seeds 1-20 about one trial in ten of
 every variant crosses the cone by more than 2 deg; they are kept on for the reasons given and not claimed as gains.
+
+**The emulated vehicle measured against PX4** (issue 14; `configs/campaigns/realistic_plant.toml`, table above).
+The precision case docked 5/5 on real PX4 and 1/10 on the emulated flight controller, so for it the emulator was
+the harder plant, not the upper bound it is meant to be. Two of its parts were not PX4's, and both are now measured
+against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set from it in `configs/realistic.toml`:
+- *The estimate's error.* `python -m experiments.estimate_errors RUN...` compares the position and velocity a
+  vehicle reports with the truth log: EKF2's `vehicle_local_position` from a PX4 vehicle's ULog, the
+  LOCAL_POSITION_NED an emulated vehicle sent from its tlog. PX4's (moderate, the 30 camera trials of
+  `realistic_px4`, whole flights, medians, chaser / target): position 1.13 / 0.95 cm with a 1/e time of 1.8 s,
+  velocity 1.08 / 1.10 cm/s and 1.3 / 1.6 s, and no white part to speak of (0.07 mm and 0.2 mm/s from one 8 ms
+  sample to the next). The emulated vehicle sent the paper's white noise instead, 2 cm and 2 cm/s per message (on the last 6 s of
+  each flight: std 2.1 cm, 1/e time 0.02 s, 20 mm from one message to the next, against PX4's 0.7-0.8 cm, 0.7 s and
+  0.07 mm). It now sends a smooth, correlated filter error (`[sitl.sensors] filter_error_std / filter_error_tau_s`:
+  1 cm / 1.7 s and 1 cm/s / 1.4 s, a second-order Gauss-Markov process, `sitl/wire/sensor_errors.py`) and no white
+  noise, on top of the slow 3 cm bias it had. On the same 6 s windows: 0.7-0.9 cm, 0.5-0.6 s; with the profile's
+  20 ms latency switched off 0.7 cm, 0.6-0.7 s and velocity 0.6-0.7 cm/s, 0.5-0.6 s, PX4's figures (the 20 ms
+  latency, which PX4's own stamps do not have, adds the acceleration times 20 ms; the tlog's millisecond stamps read
+  about 0.5 mm of white part at these speeds on their own). The paper's white noise stays in `paper.toml` for the
+  reproduction.
+- *The Hold.* The emulated position controller flew `paper.toml`'s gains (P 2 / 2.5, velocity PI 4-5 / 2), about
+  twice PX4's defaults, which our PX4 build's ULog lists (MPC_XY_P 0.95, MPC_Z_P 1.0, MPC_XY_VEL_P/I/D_ACC 1.8 /
+  0.4 / 0.2, MPC_Z_VEL_P/I_ACC 4.0 / 2.0, MPC_TILTMAX_AIR 45). It now has PX4's D term on the measured velocity's
+  derivative (MPC_VELD_LP 5 Hz) and `configs/realistic.toml` flies PX4's gains. The flying target's horizontal speed
+  over the last 8 s of a trial (median / 95th percentile, medians over 10 seeds), static target at moderate: PX4
+  0.13 / 0.27 m/s, emulated before 0.08 / 0.17, now 0.17 / 0.35; circling: PX4 0.58 / 0.80, before 0.53 / 0.67, now
+  0.67 / 0.87 m/s. The emulated target was held 1.5-2 times tighter than PX4 holds it; it is now a little looser.
+
+Each step alone and both (the same seeds; "now" is campaign "realistic"): the precision case docks 1/10 before
+both, 3/10 with the white noise and PX4's Hold, 8/10 with the smooth error and the stiff Hold, and 10/10 with both
+(19/20 over seeds 1-20); on PX4 it docks 10/10 (campaign "realistic_px4_precision", 0 collisions). The estimate's
+white noise was what kept the emulated precision case from docking: the chaser's disturbance estimate differentiates
+it (the plans' disturbance changed 0.21 m/s^2 rms from one replan to the next before both, 0.10 now and 0.14 on PX4;
+medians of the 10 precision trials, first 3 s of each mission). At moderate the two steps move the cone counts by a trial or two either way (static 1, 0, 3 and 1 of
+10 trials over 2 deg: before both, white noise, stiff Hold, both; circling flying target 1, 1, 2, 2). PX4's looser
+Hold lets the flying target be blown off its path: in the circling case, seed 3, gusts of up to 7.8 m/s carried it
+1.1 m outside its circle and one of its rotors touched the obstacle (the one collision of the realistic campaign; the
+target's own, with the chaser 0.6 m above it, following). Every number in items 4-12 below was measured on the emulated vehicle
+before these two steps; the ablation table above is the current profile.
 
 4. **Chaser disturbance process noise 5.0 instead of Table I's 0.5** (`estimator.chaser_process_cov`, realistic
    only). Moderate Dryden turbulence (sigma_u 3 m/s at 10 ft) plus gusts moves the disturbance acceleration far
@@ -632,42 +684,35 @@ instead of 20 s: 5/10. Planning with a cone 5 or 10 deg narrower than the dockin
 probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, but on the two flying moving targets
 8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
 
-Together (campaign "realistic", the same seeds as before them): 0 collisions in all 110 trials (before 37 in 90);
-moderate turbulence with the wash on: static 10/10, 1.38 / 13.83 deg (before 9/10, 25.75 / 79.16), constant
-velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 / 0.00 deg
+Together (campaign "realistic", seeds 1-10, with the emulated vehicle measured against PX4 above): moderate
+turbulence with the wash on, static 10/10, 0.52 / 5.24 deg (before the switches 9/10, 25.75 / 79.16), constant
+velocity 10/10, 1.74 / 17.45 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.61 / 6.08 deg
 (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target (its companion commands them
-to its own flight controller; new cases) 10/10, 1.75 / 12.74 deg and 10/10, 0.81 / 8.09 deg; severe with the wash on 10/10, 4.72 / 21.11 deg (before 9/10, 39.75 /
-105.07, 6 collisions); light 10/10, 0.90 / 8.95 (before 9.82 / 64.97); precision (eps 0.05) 1/10 with no
-collision (before 2/10, 18 collisions). With the wash off: light and moderate 10/10 at 0.00 deg, severe 10/10,
-0.67 / 4.31 (before 10/10, 17.03 / 73.15, 1 collision). Dock times are 1-3 s longer everywhere (the dwell, and
-the latch waiting inside the sphere for the relative velocity). The goals (>= 95 % docked, no collision, <= 2
-deg at moderate; >= 90 % in the precision case) are not met. At moderate 4 of the 50 trials cross the cone by
-more than 2 deg (static seed 3, 13.8 deg; flying constant velocity 4.4 and 12.7; flying circling 8.1), and over
-seeds 1-20 (probes) 6 of 60 trials of the first three moderate cases do (static 3, constant velocity 2,
-circling 1; 2.04 / 14.28, 1.09 / 12.22 and 0.30 / 5.92 deg): not at the capture but seconds before it, inside the
-capture sphere and still too fast to latch, with the chaser 10 cm off the axis at 11-12 cm height while the flying
-target, pushed sideways and down by the wash, rebounds up into it at 0.1-0.3 m/s (static seed 3 and light seed 6).
-The precision case fails on both: after 8 s the failed trials' chaser is inside the 5 cm sphere 0-4 % of the time,
-hovering a mean 0.10-0.17 m above the docking point (the glide levels off 0.02 m above it), and inside it the relative
-speed is 0.25-0.36 m/s (quartiles of the 9 failed trials' medians). Within 0.2 m the pair oscillates vertically (chaser 0.16,
-target 0.10 m/s std over the last 10 s, half the chaser's energy at 0.5-1 Hz; with the wash off the target's is
-0.02 and, with Table I's disturbance noise, 9/10 dock), and the chaser's disturbance estimate follows the 2 cm/s
-white noise of its telemetry (with that noise off, 10/10 dock in calm air; with Table I's disturbance noise 12/20,
-at the cost of the moderate cases above). Every number above is the emulated flight controller's. Real PX4
-(`../shared/px4`, both vehicles; table "Realistic world on real PX4", seeds 1-10, moderate) with the docking camera
-(on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`): static 10/10, 1.51 / 10.83 deg, the
-flying constant-velocity target 10/10, 6.04 / 51.85 deg, the flying circling target 10/10, 14.62 / 64.19 deg; 0
-collisions in the 50 trials. Over 2 deg: 2, 2 and 5 of 10 (on the emulated flight controller, campaign "realistic":
-1, 2 and 1), so for the moving targets the emulator is the upper bound it is meant to be. Without the camera: PX4
-9/10 (one timeout), 13.07 / 46.41 deg, the emulated flight controller 9/10, 6.77 / 43.53 deg. PX4's position hold
-sits 0.2-0.5 m off its setpoint for seconds at a time in these gusts: with the preflight's former rule (1 s within
-0.15 m and under 0.10 m/s sample by sample) 1/3 docked in a probe (seeds 1-3; in the other two neither vehicle
-handed over within 80 s), with its window rule (the means of the last 1 s of samples within 0.15 m and under
-0.10 m/s, none beyond twice that) 2/3 (seed 2's target still waiting after 70 s), and with the window at 0.3 m
+to its own flight controller) 10/10, 0.09 / 0.85 deg and 10/10, 2.25 / 13.72 deg with one collision, the target's
+own (above); severe with the wash on 10/10, 1.85 / 13.33 deg; light 10/10, 0.36 / 3.59; precision (eps 0.05) 10/10,
+no collision (19/20 over seeds 1-20, a probe). With the wash off: light and moderate 10/10 at 0.00 deg, severe
+10/10, 0.29 / 2.88. Dock times are 1-3 s longer than in the paper's world (the dwell, and the latch waiting inside
+the sphere for the relative velocity). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is not met: 5 of
+the 50 moderate trials cross the cone by more than 2 deg (static seed 7, 5.2 deg; constant velocity seed 4, 17.4;
+circling seed 4, 6.1; flying circling seeds 7 and 10, 13.7 and 8.8), each for 0.1-0.4 s and four of them just
+before the latch, entering the capture sphere 7-14 cm off the axis at 7-19 cm height while the target, pushed
+sideways and down by the wash, bobs under the chaser; and the flying circling target hit the obstacle once. The
+glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above; PX4's precision
+landing likewise descends only inside PLD_HACC_RAD), probed again on this profile, was worse: 11 of 50 over 2 deg
+and the precision case 5/10. The precision goal is met on
+both flight controllers: 10/10 here and 10/10 on real PX4 with the camera (table "Realistic world on real PX4: the
+precision case", seeds 1-10, 0 collisions). Real PX4 in the moderate world (table "Realistic world on real PX4",
+seeds 1-10, both vehicles, with the docking camera, on a PX4 vehicle its own MAVLink component,
+`sitl/docking_camera_device.py`): static 10/10, 0.95 / 9.20 deg, the flying constant-velocity target 10/10, 6.79 /
+49.56 deg, the flying circling target 10/10, 1.90 / 12.71 deg, 0 collisions; over 2 deg 1, 2 and 2 of 10 (the
+emulated flight controller, campaign "realistic": 1, 0 and 2). PX4 trials are not bit-reproducible (several
+processes): the run before this one read 2, 2 and 5 of 10. Without the camera: PX4 9/10 (one timeout), 8.64 / 27.56
+deg, the emulated flight controller 10/10, 1.97 / 11.60 deg. PX4's position hold sits 0.2-0.5 m off its setpoint for
+seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
+sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
+and under 0.10 m/s, none beyond twice that) 2/3, and with the window at 0.3 m
 (`mission.preflight_position_tolerance_m` in configs/realistic.toml; the mission starts from wherever the vehicle
-is) every vehicle hands over. The precision case on PX4 with the camera (`configs/campaigns/realistic_px4_precision.toml`,
-seeds 1-5, a probe): 5/5 docked, one collision (seed 3, which also crossed the cone by 117.5 deg), against 1/10 on the
-emulated flight controller: for this case the emulator is the harder plant, not an upper bound. The combined
+is) every vehicle hands over. The combined
 mismatch in the realistic world (heavier, weaker, attitude loop twice as slow, 60 ms latency of which the
 companion knows 20, attitude noise; measured before the camera): static 0/10 (timeouts, 0 collisions; the chaser
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0
