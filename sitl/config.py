@@ -110,6 +110,8 @@ class Px4NoiseConfig(_Strict):
     gps_pos_std_h: float = Field(default=0.02, ge=0)      # m
     gps_pos_std_v: float = Field(default=0.04, ge=0)      # m
     gps_vel_std: float = Field(default=0.02, ge=0)        # m/s
+    gps_bias_std_m: float = Field(default=0.0, ge=0)      # m per axis, a slowly wandering offset (Gauss-Markov) ...
+    gps_bias_tau_s: float = Field(default=60.0, gt=0)     # ... over this correlation time
     gps_eph_m: float = Field(default=0.3, gt=0)           # accuracy the receiver reports (EKF2 weighs by it)
     gps_epv_m: float = Field(default=0.4, gt=0)
     satellites: int = Field(default=16, ge=6, le=40)

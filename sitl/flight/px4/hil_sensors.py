@@ -105,6 +105,8 @@ class SensorNoise:
     gps_pos_std_h: float = 0.02       # m
     gps_pos_std_v: float = 0.04       # m
     gps_vel_std: float = 0.02         # m/s
+    gps_bias_std_m: float = 0.0       # m, a slowly wandering GNSS offset per axis (first-order Gauss-Markov) ...
+    gps_bias_tau_s: float = 60.0      # ... over this correlation time
     gps_eph_m: float = 0.3            # reported accuracy (EKF2 reads these)
     gps_epv_m: float = 0.4
     satellites: int = 16
@@ -138,6 +140,9 @@ class HilSensors:
         self._gyro_bias = np.zeros(3)
         self._baro_bias = 0.0
         self._last_t: float | None = None
+        # drawn only when on, so a world without it keeps its noise sequence; starts from its stationary law
+        self._gps_bias = rng.normal(0.0, noise.gps_bias_std_m, 3) if noise.gps_bias_std_m > 0 else np.zeros(3)
+        self._gps_t: float | None = None
 
     # --------------------------------------------------------------- 250 Hz
     def _drift(self, t: float) -> None:
@@ -180,10 +185,21 @@ class HilSensors:
         lat, lon, h = pymap3d.enu2geodetic(e, nn, u, self.lat0, self.lon0, self.alt0)
         return float(lat), float(lon), float(h)
 
+    def _advance_gps_bias(self, t: float) -> None:
+        n = self.noise
+        if n.gps_bias_std_m <= 0.0:
+            return
+        if self._gps_t is not None and t > self._gps_t:
+            a = math.exp(-(t - self._gps_t) / n.gps_bias_tau_s)
+            step = n.gps_bias_std_m * math.sqrt(1.0 - a * a)
+            self._gps_bias = a * self._gps_bias + step * self.rng.normal(0.0, 1.0, 3)
+        self._gps_t = t
+
     def hil_gps(self, mav, state):
         n = self.noise
+        self._advance_gps_bias(state.time_s)
         rnd = self.rng.normal(0.0, 1.0, 6)
-        p = np.asarray(state.position, dtype=float) + np.array(
+        p = np.asarray(state.position, dtype=float) + self._gps_bias + np.array(
             [n.gps_pos_std_h * rnd[0], n.gps_pos_std_h * rnd[1], n.gps_pos_std_v * rnd[2]])
         lat, lon, alt = self.geodetic(p)
         v_ned = ENU_TO_NED @ (np.asarray(state.velocity, dtype=float) + n.gps_vel_std * rnd[3:6])
