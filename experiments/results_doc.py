@@ -564,6 +564,14 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   over the last 8 s of a trial (median / 95th percentile, medians over 10 seeds), static target at moderate: PX4
   0.13 / 0.27 m/s, emulated before 0.08 / 0.17, now 0.17 / 0.35; circling: PX4 0.58 / 0.80, before 0.53 / 0.67, now
   0.67 / 0.87 m/s. The emulated target was held 1.5-2 times tighter than PX4 holds it; it is now a little looser.
+- *And the other way: PX4's GNSS.* The emulated vehicles' estimates carry a slowly wandering 3 cm offset over 60 s
+  (`[sitl.sensors.position] bias_*`, a GNSS- or vision-like error); our PX4 vehicles' simulated GNSS had none (white
+  2 cm per fix), so EKF2's output had no slow error. HIL_GPS now carries the same offset (`[sitl.px4.noise]
+  gps_bias_std_m / gps_bias_tau_s`, 3 cm / 60 s in `configs/realistic.toml`; EKF2's position follows the GNSS one).
+  The PX4 tables are measured with it. Without it (the run before, same code otherwise): moderate with the camera
+  static 10/10, 0.95 / 9.20 deg, flying constant velocity 10/10, 6.79 / 49.56, flying circling 10/10, 1.90 / 12.71
+  (1, 2 and 2 of 10 over 2 deg; with it 1, 2 and 3); precision 10/10 either way. EKF2's position error over whole
+  flights grows from 1.13 / 0.95 to 1.29 / 1.10 cm (chaser / target).
 
 Each step alone and both (the same seeds; "now" is campaign "realistic"): the precision case docks 1/10 before
 both, 3/10 with the white noise and PX4's Hold, 8/10 with the smooth error and the stiff Hold, and 10/10 with both
@@ -703,11 +711,13 @@ and the precision case 5/10. The precision goal is met on
 both flight controllers: 10/10 here and 10/10 on real PX4 with the camera (table "Realistic world on real PX4: the
 precision case", seeds 1-10, 0 collisions). Real PX4 in the moderate world (table "Realistic world on real PX4",
 seeds 1-10, both vehicles, with the docking camera, on a PX4 vehicle its own MAVLink component,
-`sitl/docking_camera_device.py`): static 10/10, 0.95 / 9.20 deg, the flying constant-velocity target 10/10, 6.79 /
-49.56 deg, the flying circling target 10/10, 1.90 / 12.71 deg, 0 collisions; over 2 deg 1, 2 and 2 of 10 (the
-emulated flight controller, campaign "realistic": 1, 0 and 2). PX4 trials are not bit-reproducible (several
-processes): the run before this one read 2, 2 and 5 of 10. Without the camera: PX4 9/10 (one timeout), 8.64 / 27.56
-deg, the emulated flight controller 10/10, 1.97 / 11.60 deg. PX4's position hold sits 0.2-0.5 m off its setpoint for
+`sitl/docking_camera_device.py`, and the GNSS offset above): static 10/10, 0.78 / 7.85 deg, the flying
+constant-velocity target 10/10, 2.99 / 27.92 deg, the flying circling target 10/10, 15.07 / 141.95 deg (seed 6: the
+chaser's interface pressed 1.6 cm past the target's, on the axis, at 0.3 m/s relative speed, before the latch
+closed 1.4 s later), 0 collisions; over 2 deg 1, 2 and 3 of 10 (the emulated flight controller, campaign "realistic": 1, 0 and
+2). PX4 trials are not bit-reproducible (several processes): two runs before this one, without the GNSS offset,
+read 1, 2 and 2 and 2, 2 and 5 of 10. Without the camera: PX4 10/10, 6.63 / 22.86 deg, the emulated flight
+controller 10/10, 1.97 / 11.60 deg. PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
 and under 0.10 m/s, none beyond twice that) 2/3, and with the window at 0.3 m

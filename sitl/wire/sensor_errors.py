@@ -9,9 +9,9 @@
 - Filter error: a second, faster Gauss-Markov process per axis on position and velocity (``filter_error_std``,
   ``filter_error_tau_s``, its 1/e time), of second order (a first-order process through a lag of the same time
   constant; Maybeck vol. 1 sec. 4.11): a navigation filter's output is smooth, its error the filter's lag behind
-    what the IMU and the aiding sensor tell it, not white noise per message and not a first-order process's steps.
+  what the IMU and the aiding sensor tell it, not white noise per message and not a first-order process's steps.
   Measured on PX4 EKF2 in our PX4 SITL against truth (``experiments/estimate_errors.py``, moderate turbulence):
-  position and velocity errors of about 1 cm and 1 cm/s with 1/e times of 1.1-1.7 s over whole flights, and a
+  position and velocity errors of about 1 cm and 1 cm/s with 1/e times of 1.3-1.8 s over whole flights, and a
   white part under 0.1 mm and 0.25 mm/s per 8 ms sample.
 - White noise per message: on position and velocity the existing ``sitl.position_noise_std`` /
   ``velocity_noise_std`` (per link, unchanged); on attitude ``attitude.noise_deg`` per axis as a body rotation.
