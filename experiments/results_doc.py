@@ -704,7 +704,15 @@ the sphere for the relative velocity). The moderate goal (>= 95 % docked, no col
 the 50 moderate trials cross the cone by more than 2 deg (static seed 7, 5.2 deg; constant velocity seed 4, 17.4;
 circling seed 4, 6.1; flying circling seeds 7 and 10, 13.7 and 8.8), each for 0.1-0.4 s and four of them just
 before the latch, entering the capture sphere 7-14 cm off the axis at 7-19 cm height while the target, pushed
-sideways and down by the wash, bobs under the chaser; and the flying circling target hit the obstacle once. The
+sideways and down by the wash, bobs under the chaser; and the flying circling target hit the obstacle once. Seeds
+1-10 were the kinder half: over seeds 11-20 (a probe, the same five moderate cases) 18 of 50 trials cross by more
+than 2 deg (static 2, constant velocity 5, circling 1, flying constant velocity 4, flying circling 6; seeds 11, 13,
+14 and 17 recur: their gusts), against 10 of 50 on the profile before the two steps of "The emulated vehicle
+measured against PX4" (2, 2, 1, 1, 4). Over seeds 1-20 that is 23 of 100 now and 14 of 100 before: the truer plant
+is harder on the cone, as real PX4 is (6 of its 30 camera trials). A looser relative-velocity noise in the relative
+track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better on
+seeds 11-20 (11 of 30 each, against 13 of 30 on static, constant velocity and flying circling; the latter with 3
+timeouts; probes). The
 glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above; PX4's precision
 landing likewise descends only inside PLD_HACC_RAD), probed again on this profile, was worse: 11 of 50 over 2 deg
 and the precision case 5/10. The precision goal is met on
