@@ -573,13 +573,17 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   (1, 2 and 2 of 10 over 2 deg; with it 1, 2 and 3); precision 10/10 either way. EKF2's position error over whole
   flights grows from 1.13 / 0.95 to 1.29 / 1.10 cm (chaser / target).
 
-Each step alone and both (the same seeds; "now" is campaign "realistic"): the precision case docks 1/10 before
-both, 3/10 with the white noise and PX4's Hold, 8/10 with the smooth error and the stiff Hold, and 10/10 with both
-(19/20 over seeds 1-20); on PX4 it docks 10/10 (campaign "realistic_px4_precision", 0 collisions). The estimate's
-white noise was what kept the emulated precision case from docking: the chaser's disturbance estimate differentiates
-it (the plans' disturbance changed 0.21 m/s^2 rms from one replan to the next before both, 0.10 now and 0.14 on PX4;
-medians of the 10 precision trials, first 3 s of each mission). At moderate the two steps move the cone counts by a trial or two either way (static 1, 0, 3 and 1 of
-10 trials over 2 deg: before both, white noise, stiff Hold, both; circling flying target 1, 1, 2, 2). PX4's looser
+Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
+the steps were made; probes on the same campaign file): the precision case docks 1/10 before both, 3/10 with the
+white noise and PX4's Hold, 8/10 with the smooth error and the stiff Hold, and 10/10 with both (19/20 over seeds
+1-20; on PX4 10/10, campaign "realistic_px4_precision", 0 collisions). The estimate's white noise was what kept the
+emulated precision case from docking: the chaser's disturbance estimate differentiates it (the plans' disturbance
+changed 0.21 m/s^2 rms from one replan to the next before both, 0.10 now and 0.14 on PX4; medians of the 10
+precision trials, first 3 s of each mission). At moderate the two steps moved the cone counts by a trial or two
+either way (static 1, 0, 3 and 1 of 10 trials over 2 deg: before both, white noise, stiff Hold, both; circling
+flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is with the lateral
+weight of 13: precision 5/10, 2/10, 10/10 and 10/10; static 0, 0, 0 and 1 (the go-around of seed 3); circling
+flying target 1, 0, 3 and 0. PX4's looser
 Hold lets the flying target be blown off its path: in the circling case, seed 3, gusts of up to 7.8 m/s carried it
 1.1 m outside its circle and one of its rotors touched the obstacle (the one collision of the realistic campaign; the
 target's own, with the chaser 0.6 m above it, following). Every number in items 4-12 below was measured on the emulated vehicle
@@ -660,6 +664,20 @@ before these two steps; the ablation table above is the current profile.
    0.83 deg on these seeds, and over seeds 1-20 6 of 60 moderate trials (static, constant velocity, circling) cross
    by more than 2 deg with it and without it.
 
+13. **Lateral position weight 30 instead of Table I's 2** (`planner.weights.q` = [30, 30, 5] in
+   `configs/realistic.toml`; this item, unlike 4-12, measured on the current emulated vehicle). With Table I's q a 10
+   cm lateral error costs the planner what a 0.1 rad tilt costs (r = 2), so in gusts it let the target's loose hold
+   and the wash carry the chaser 7-14 cm off the docking axis into the capture sphere: over seeds 1-20 of the five
+   moderate cases (static, kinematic constant velocity and circling, flying constant velocity and circling) 23 of
+   100 trials crossed the cone by more than 2 deg. With 30: 4 of 100 (static seed 3 and flying circling seed 16 are
+   go-arounds after a gust blew the chaser 0.7 m sideways, the window restarting there), with 100: 3 of 100; the
+   precision case 20/20 at both (19/20 with 2). The price is control effort: the hover-deviation energy of seeds 11-20
+   rises from 8-12 to 31-39 at 30 and 46-59 at 100 (the paper's E, dominated by g^2 x duration, by about 4 %); 30 is
+   kept, and a weight between 2 and 30 was not measured over 20 seeds (10: 4 of 30 over 2 deg on seeds 11-20 of the
+   static, constant-velocity and flying circling cases, against 3 at 30 and 13 at 2). Probes (seeds 1-20); the campaign rows above are with it; the PX4 moderate table above was
+   measured before it (its rerun, 23 minutes, is next); the PX4 precision case is with it: 10/10, 0 collisions
+   (before it also 10/10). Ablation rows "Table I lateral weight": the campaign before it.
+
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
 (static) but 10/10, 8.42 / 50.44 deg (constant velocity) in a probe on the same seeds: no net gain. Also tried and
@@ -692,38 +710,36 @@ instead of 20 s: 5/10. Planning with a cone 5 or 10 deg narrower than the dockin
 probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, but on the two flying moving targets
 8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
 
-Together (campaign "realistic", seeds 1-10, with the emulated vehicle measured against PX4 above): moderate
-turbulence with the wash on, static 10/10, 0.52 / 5.24 deg (before the switches 9/10, 25.75 / 79.16), constant
-velocity 10/10, 1.74 / 17.45 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.61 / 6.08 deg
-(before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target (its companion commands them
-to its own flight controller) 10/10, 0.09 / 0.85 deg and 10/10, 2.25 / 13.72 deg with one collision, the target's
-own (above); severe with the wash on 10/10, 1.85 / 13.33 deg; light 10/10, 0.36 / 3.59; precision (eps 0.05) 10/10,
-no collision (19/20 over seeds 1-20, a probe). With the wash off: light and moderate 10/10 at 0.00 deg, severe
-10/10, 0.29 / 2.88. Dock times are 1-3 s longer than in the paper's world (the dwell, and the latch waiting inside
-the sphere for the relative velocity). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is not met: 5 of
-the 50 moderate trials cross the cone by more than 2 deg (static seed 7, 5.2 deg; constant velocity seed 4, 17.4;
-circling seed 4, 6.1; flying circling seeds 7 and 10, 13.7 and 8.8), each for 0.1-0.4 s and four of them just
-before the latch, entering the capture sphere 7-14 cm off the axis at 7-19 cm height while the target, pushed
-sideways and down by the wash, bobs under the chaser; and the flying circling target hit the obstacle once. Seeds
-1-10 were the kinder half: over seeds 11-20 (a probe, the same five moderate cases) 18 of 50 trials cross by more
-than 2 deg (static 2, constant velocity 5, circling 1, flying constant velocity 4, flying circling 6; seeds 11, 13,
-14 and 17 recur: their gusts), against 10 of 50 on the profile before the two steps of "The emulated vehicle
-measured against PX4" (2, 2, 1, 1, 4). Over seeds 1-20 that is 23 of 100 now and 14 of 100 before: the truer plant
-is harder on the cone, as real PX4 is (6 of its 30 camera trials). A looser relative-velocity noise in the relative
-track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better on
-seeds 11-20 (11 of 30 each, against 13 of 30 on static, constant velocity and flying circling; the latter with 3
-timeouts; probes). The
+Together (campaign "realistic", seeds 1-10, with the emulated vehicle measured against PX4 above and the lateral
+weight of 13): moderate turbulence with the wash on, static 10/10, 4.59 / 45.94 deg (before the switches 9/10,
+25.75 / 79.16), constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions),
+circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying
+target (its companion commands them to its own flight controller) 10/10, 0.00 / 0.00 deg both, the circling one
+with the target's own collision (above: two contacts of its rotor with the obstacle, seed 3); severe with the wash
+on 10/10, 1.13 / 5.82 deg; light 10/10, 0.00 / 0.00; precision (eps 0.05) 10/10, no collision, 7.64 s mean dock
+time (20/20 over seeds 1-20, a probe). With the wash off: light and moderate 10/10 at 0.00 deg, severe 10/10, 1.09
+/ 10.93. The moderate goal (>= 95 % docked, no collision, <= 2 deg) is not met: one of the 50 moderate trials
+crosses the cone by more than 2 deg (static seed 3, 45.9 deg: a gust blew the chaser 0.7 m sideways at 0.17 m above
+the docking point, a go-around, and the metric's window restarts there), and the flying circling target hits the
+obstacle in one. Over seeds 1-20 (probes) 4 of the 100 moderate trials cross by more than 2 deg (static seed 3,
+constant velocity seed 17, flying circling seeds 14 and 16, two of them go-arounds); with Table I's lateral weight
+23 of 100, and 14 of 100 on the emulated vehicle before it was measured against PX4 (seeds 11-20 were the harder
+half there: 18 of 50, and 10 of 50 before; seeds 11, 13, 14 and 17 recur across cases: their gusts). Before the
+lateral weight the crossings had one shape, entering the capture sphere 7-14 cm off the axis at 7-19 cm height
+for 0.1-0.4 s while the target bobbed in the wash; a looser relative-velocity noise in the relative track (0.06
+m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better (probes), and the
 glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above; PX4's precision
-landing likewise descends only inside PLD_HACC_RAD), probed again on this profile, was worse: 11 of 50 over 2 deg
+landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of 50 over 2 deg
 and the precision case 5/10. The precision goal is met on
 both flight controllers: 10/10 here and 10/10 on real PX4 with the camera (table "Realistic world on real PX4: the
 precision case", seeds 1-10, 0 collisions). Real PX4 in the moderate world (table "Realistic world on real PX4",
 seeds 1-10, both vehicles, with the docking camera, on a PX4 vehicle its own MAVLink component,
-`sitl/docking_camera_device.py`, and the GNSS offset above): static 10/10, 0.78 / 7.85 deg, the flying
+`sitl/docking_camera_device.py`, and the GNSS offset above; measured with Table I's lateral weight, before 13, which
+a 23-minute PX4 rerun has not yet measured here): static 10/10, 0.78 / 7.85 deg, the flying
 constant-velocity target 10/10, 2.99 / 27.92 deg, the flying circling target 10/10, 15.07 / 141.95 deg (seed 6: the
 chaser's interface pressed 1.6 cm past the target's, on the axis, at 0.3 m/s relative speed, before the latch
-closed 1.4 s later), 0 collisions; over 2 deg 1, 2 and 3 of 10 (the emulated flight controller, campaign "realistic": 1, 0 and
-2). PX4 trials are not bit-reproducible (several processes): two runs before this one, without the GNSS offset,
+closed 1.4 s later), 0 collisions; over 2 deg 1, 2 and 3 of 10 (the emulated flight controller with the same
+weight: 1, 0 and 2). PX4 trials are not bit-reproducible (several processes): two runs before this one, without the GNSS offset,
 read 1, 2 and 2 and 2, 2 and 5 of 10. Without the camera: PX4 10/10, 6.63 / 22.86 deg, the emulated flight
 controller 10/10, 1.97 / 11.60 deg. PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by

@@ -91,10 +91,11 @@ def _plan_disturbances(tmp_path, name, overrides):
 
 def test_the_companion_plans_with_the_conditioned_disturbance(tmp_path):
     """The same lockstep trial (realistic world, light air, seed 1, the paper's white telemetry noise: a noisy
-    estimate to condition) with and without the conditioning: the plans' disturbance changes far less from one
-    replan to the next, and its level stays."""
+    estimate to condition, and Table I's position weights) with and without the conditioning: the plans' disturbance
+    changes far less from one replan to the next, and its level stays."""
     light = {"wind": {"dryden": {"intensity": "light"}},
-             "sitl": {"position_noise_std": 0.02, "velocity_noise_std": 0.02}}
+             "sitl": {"position_noise_std": 0.02, "velocity_noise_std": 0.02},
+             "planner": {"weights": {"q": [2.0, 2.0, 5.0]}}}
     raw = _plan_disturbances(tmp_path, "raw", light)
     smooth = _plan_disturbances(tmp_path, "smooth", {**light, "estimator": {
         "planner_disturbance": {"smoothing_s": 0.3, "deadband": 0.15}}})
