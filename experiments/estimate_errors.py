@@ -93,8 +93,9 @@ def _airborne(t: np.ndarray, truth_t: np.ndarray, truth_z: np.ndarray) -> np.nda
 def _from_ulog(ulg: str, boot_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     from pyulog import ULog  # an analysis tool, not a dependency of the project
 
-    d = next(x for x in ULog(ulg, ["vehicle_local_position"]).data_list
-             if x.name == "vehicle_local_position" and x.multi_id == 0).data
+    from experiments.sih_ekf_error import _topic
+
+    d = _topic(ULog(ulg, ["vehicle_local_position"]), "vehicle_local_position")
     t = d["timestamp"] * 1e-6 - boot_s
     p = np.stack([d["y"], d["x"], -d["z"]], axis=1)        # NED -> ENU
     v = np.stack([d["vy"], d["vx"], -d["vz"]], axis=1)

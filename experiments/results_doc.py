@@ -554,8 +554,8 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   1 cm / 1.7 s and 1 cm/s / 1.4 s, a second-order Gauss-Markov process, `sitl/wire/sensor_errors.py`) and no white
   noise, on top of the slow 3 cm bias it had. On the same 6 s windows: 0.7-0.9 cm, 0.5-0.6 s; with the profile's
   20 ms latency switched off 0.7 cm, 0.6-0.7 s and velocity 0.6-0.7 cm/s, 0.5-0.6 s, PX4's figures (the 20 ms
-  latency, which PX4's own stamps do not have, adds the acceleration times 20 ms; the tlog's millisecond stamps read
-  about 0.5 mm of white part at these speeds on their own). The paper's white noise stays in `paper.toml` for the
+  latency, which PX4's own stamps do not have, adds the acceleration times 20 ms; the remaining 0.6 mm of white part
+  is, by my estimate and not measured, the tlog's millisecond stamps at these speeds, 0.5 m/s x 1 ms). The paper's white noise stays in `paper.toml` for the
   reproduction.
 - *The Hold.* The emulated position controller flew `paper.toml`'s gains (P 2 / 2.5, velocity PI 4-5 / 2), about
   twice PX4's defaults, which our PX4 build's ULog lists (MPC_XY_P 0.95, MPC_Z_P 1.0, MPC_XY_VEL_P/I/D_ACC 1.8 /
@@ -578,8 +578,9 @@ the steps were made; probes on the same campaign file): the precision case docks
 white noise and PX4's Hold, 8/10 with the smooth error and the stiff Hold, and 10/10 with both (19/20 over seeds
 1-20; on PX4 10/10, campaign "realistic_px4_precision", 0 collisions). The estimate's white noise was what kept the
 emulated precision case from docking: the chaser's disturbance estimate differentiates it (the plans' disturbance
-changed 0.21 m/s^2 rms from one replan to the next before both, 0.10 now and 0.14 on PX4; medians of the 10
-precision trials, first 3 s of each mission). At moderate the two steps moved the cone counts by a trial or two
+changed 0.21 m/s^2 rms from one replan to the next before both, 0.10 with both and 0.14 on PX4; medians of the 10
+precision trials, first 3 s of each mission; with the lateral weight of 13 the chaser's own livelier manoeuvres put
+it at 0.23 here and 0.29 on PX4). At moderate the two steps moved the cone counts by a trial or two
 either way (static 1, 0, 3 and 1 of 10 trials over 2 deg: before both, white noise, stiff Hold, both; circling
 flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is with the lateral
 weight of 13: precision 5/10, 2/10, 10/10 and 10/10; static 0, 0, 0 and 1 (the go-around of seed 3); circling

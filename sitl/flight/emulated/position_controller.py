@@ -61,6 +61,7 @@ class PositionController:
         self._kd = tuple(gains.vel_d)
         self._d_on = any(k > 0.0 for k in self._kd)
         self._d_alpha = 1.0 - math.exp(-2.0 * math.pi * gains.vel_d_lp_hz * dt)   # first-order low-pass per step
+        self._inv_dt = 1.0 / dt
         self._grav = gravity
         self._amax = max_thrust_per_mass
         self._tan_tilt = math.tan(math.radians(gains.max_tilt_deg))
@@ -82,7 +83,7 @@ class PositionController:
         v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
         self._v_prev = (v0, v1, v2)
         if prev is not None:
-            a, k = self._d_alpha, 1.0 / self._dt
+            a, k = self._d_alpha, self._inv_dt
             self._ax += a * ((v0 - prev[0]) * k - self._ax)
             self._ay += a * ((v1 - prev[1]) * k - self._ay)
             self._az += a * ((v2 - prev[2]) * k - self._az)
