@@ -76,6 +76,10 @@ class AttitudeGains(_Strict):
     # it (angle_p and rate_p / s, rate_i / s^2, rate_d unchanged), so the step response is the same shape, s times
     # longer. Never below 1: it can only make the vehicle harder to fly than the planner believes.
     time_scale: float = Field(default=1.0, ge=1.0, le=10.0)
+    # How often the attitude and rate loops (and the mixer) run, Hz; 0: every physics step. Between runs the motors
+    # keep the last command, as ESCs hold the last output. PX4 runs them on each gyro sample: 250 Hz in our PX4
+    # SITL (sensor_period_s 4 ms). The period must be a whole number of physics steps.
+    loop_rate_hz: float = Field(default=0.0, ge=0.0)
 
 
 class PositionGains(_Strict):
@@ -94,6 +98,9 @@ class PositionGains(_Strict):
     land_speed: float = Field(default=0.7, gt=0)       # PX4 MPC_LAND_SPEED
     landed_speed: float = Field(default=0.1, gt=0)     # |v| below this while touching the ground ...
     landed_time_s: float = Field(default=0.3, gt=0)    # ... for this long -> landed
+    # How often the position loop runs, Hz; 0: with every attitude-loop run. PX4 runs it on each
+    # vehicle_local_position, 125 Hz in our PX4 SITL (its ULog). A whole number of attitude-loop periods.
+    loop_rate_hz: float = Field(default=0.0, ge=0.0)
 
 
 class Px4NoiseConfig(_Strict):
@@ -260,4 +267,22 @@ def load_sitl_config(path: str | Path, overrides: dict[str, Any] | None = None) 
                                   f"\"rigid\" (PX4 flies a body through its rotors), not {v.dynamics!r}")
     if cfg.wind.max_speed == 0 and cfg.wind.sigma > 0:
         raise SitlConfigError(f"{path}: wind.max_speed: must be > 0 when wind.sigma > 0")
+    att_steps = 1
+    for key, rate, unit in (("sitl.attitude.loop_rate_hz", cfg.sitl.attitude.loop_rate_hz, None),
+                            ("sitl.position.loop_rate_hz", cfg.sitl.position.loop_rate_hz, "attitude")):
+        if rate == 0.0:
+            continue
+        steps = 1.0 / (rate * cfg.sitl.physics_dt)
+        base = att_steps if unit else 1
+        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6 or round(steps) % base:
+            what = "attitude-loop periods" if unit else "physics steps"
+            raise SitlConfigError(f"{path}: {key}: {rate:g} Hz is not a whole number of {what} "
+                                  f"(sitl.physics_dt {cfg.sitl.physics_dt:g} s)")
+        if unit is None:
+            att_steps = int(round(steps))
     return cfg
+
+
+def loop_steps(rate_hz: float, physics_dt: float, default: int = 1) -> int:
+    """Physics steps per run of a loop at ``rate_hz`` (0: ``default``); load_sitl_config checked it is whole."""
+    return default if rate_hz == 0.0 else max(1, int(round(1.0 / (rate_hz * physics_dt))))

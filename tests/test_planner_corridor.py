@@ -58,3 +58,20 @@ def test_a_latched_cone_is_released_when_the_corridor_becomes_blocked():
     assert _plan_above(planner, [1.0, 0.0, 1.0]).cone_active
     released = _plan_above(planner, [-1.3, -0.5, 0.6])
     assert not released.cone_active and released.corridor_blocked
+
+
+def test_a_chaser_low_in_the_cone_when_the_corridor_blocks_climbs_straight_up_the_axis():
+    planner = Planner(CFG)
+    target = _still([-1.3, -0.5, 0.6])  # under the obstacle: blocked
+    dock = target[0] + planner.offset
+    low = dock + np.array([0.02, 0.0, 0.2])  # 0.2 m above the docking point, 6 deg off the axis
+    x0 = ChaserEstimate(p=low, v=np.zeros(3), roll=0.0, pitch=0.0, a_T=CFG.world.gravity, w=np.zeros(3)).as_state()
+    ref = planner.reference(x0, target, np.zeros((N + 1, 3)), Phase.APPROACH)
+    assert not ref.cone_active
+    lateral = [planner.geometry(r, target[0])[0] for r in ref.position]
+    assert max(lateral) < 1e-9  # the standoff point straight above, no step aside
+    # beside the target and as low, the detour still sends it out first
+    beside = dock + np.array([0.3, 0.0, 0.2])
+    x1 = ChaserEstimate(p=beside, v=np.zeros(3), roll=0.0, pitch=0.0, a_T=CFG.world.gravity, w=np.zeros(3)).as_state()
+    ref = planner.reference(x1, target, np.zeros((N + 1, 3)), Phase.APPROACH)
+    assert planner.geometry(ref.position[0], target[0])[0] > 0.5

@@ -16,7 +16,7 @@ Phases and the cone switch (the paper's standoff -> approach structure):
     cone, the obstacle and the target in conflict, and the soft rows would then trade the cone and the
     chaser-target distance against the obstacle. ``Plan.corridor_blocked`` reports it.
   * A chaser below half the standoff height is first sent around the target (``_detour``): out to a radius where
-    the hulls cannot touch, then up beside it.
+    the hulls cannot touch, then up beside it; one inside the cone above the docking point climbs straight up.
 
 Warm start: the last good plan shifted to the current time, or a constant hover command if that rolls out to a
 lower merit from the current state (see ``_initial_guess``).
@@ -246,10 +246,14 @@ class Planner:
         standoff height above the docking point, the reference is moved radially out to ``clear`` from the
         docking axis: at the chaser's own height while it is inside that radius (step aside), at the standoff
         height once outside it (climb beside the target). The chaser-target rows stay on as the backstop.
+
+        A chaser above the docking point and inside the cone (one whose final approach a blocked corridor has just
+        released) climbs straight back up the axis instead: nothing of the target is above it, and stepping aside
+        from there at full tilt is what left the cone (realistic static seed 3 went 46 deg outside it).
         """
         lateral, along = self.geometry(x0[PS], pos[0])
         h = self.cfg.planner.standoff_height
-        if along >= 0.5 * h:
+        if along >= 0.5 * h or (along > 0.0 and math.atan2(lateral, along) <= self.cone_rad):
             return np.zeros(3)
         e = x0[PS] - (pos[0] + self.offset)
         radial = e + along * self.axis

@@ -21,7 +21,7 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from sitl.config import SitlConfig
+from sitl.config import SitlConfig, loop_steps
 from sitl.flight.base import OffboardSetpoint, PositionSetpoint
 from sitl.flight.emulated.attitude_controller import AttitudeController
 from sitl.flight.emulated.commander import (ArmingChanged, Commander, CommanderEvent, CommanderParams, CommandResult,
@@ -87,8 +87,17 @@ class RotorLoops:
         self.mass = v.mass_kg
         self.amax = v.max_thrust_per_mass
         self.hover = v.hover_thrust
-        self.att = AttitudeController(cfg.sitl.attitude, vehicle_inertia(cfg, name).diag_inertia, dt)
-        self.pos = PositionController(cfg.sitl.position, cfg.world.gravity, v.max_thrust_per_mass, dt)
+        # multi-rate, as PX4's: the attitude/rate loops every _att_every physics steps, the position loop every
+        # _pos_every; in between the motors hold the last command and the attitude loop the last position output
+        self._att_every = loop_steps(cfg.sitl.attitude.loop_rate_hz, dt)
+        self._pos_every = loop_steps(cfg.sitl.position.loop_rate_hz, dt, self._att_every)
+        self._step = 0
+        self._held: list[float] | None = None      # the mixer's last output
+        self._held_loop: _Loop | None = None       # the loop that produced it
+        self.att = AttitudeController(cfg.sitl.attitude, vehicle_inertia(cfg, name).diag_inertia,
+                                      dt * self._att_every)
+        self.pos = PositionController(cfg.sitl.position, cfg.world.gravity, v.max_thrust_per_mass,
+                                      dt * self._pos_every)
         self.mixer = QuadMixer(rotor_positions(cfg, name)[:, :2], ROTOR_YAW_SIGN,
                                cfg.sitl.airframe.yaw_torque_per_thrust, max_rotor_thrust(cfg, name))
         self.detector = LandDetector(cfg.sitl.position.landed_speed, cfg.sitl.position.landed_time_s, dt)
@@ -112,6 +121,7 @@ class RotorLoops:
     def fly_position(self, sp: PositionSetpoint) -> None:
         if self.loop is not _Loop.POSITION:
             self.pos.reset()
+            self.position_output = None
             self.loop = _Loop.POSITION
         self.psp = sp
 
@@ -119,12 +129,14 @@ class RotorLoops:
         self.hold_pos = tuple(self._body.p) if position is None else tuple(float(x) for x in position)
         if self.loop is not _Loop.HOLD:
             self.pos.reset()
+            self.position_output = None
             self.loop = _Loop.HOLD
 
     def land(self) -> None:
         if self.loop is not _Loop.LAND:
             self.hold_pos = tuple(self._body.p)
             self.pos.reset()
+            self.position_output = None
             self.loop = _Loop.LAND
 
     def motors_on(self) -> None:
@@ -138,7 +150,20 @@ class RotorLoops:
     def rotor_thrusts(self, body: RigidBody) -> list[float] | None:
         loop = self.loop
         if not self.armed or loop is _Loop.IDLE or (loop is _Loop.LAND and self.detector.landed):
+            self._held = None
             return None
+        step = self._step
+        self._step = step + 1
+        if self._att_every > 1:
+            # a loop switch takes effect at once (the commander's decision); otherwise the scheduler's phase
+            if self._held is not None and self._held_loop is loop and step % self._att_every:
+                return self._held
+            self._held_loop = loop
+            self._held = out = self._run_loops(body, loop, step)
+            return out
+        return self._run_loops(body, loop, step)
+
+    def _run_loops(self, body: RigidBody, loop: _Loop, step: int) -> list[float]:
         integrate = not body.on_ground
         if loop is _Loop.RATES:
             sp = self.sp
@@ -147,6 +172,8 @@ class RotorLoops:
         else:
             if loop is _Loop.ATTITUDE:
                 q_sp, thrust = self.sp.q_enu_flu, self.sp.thrust
+            elif self.position_output is not None and step % self._pos_every:
+                q_sp, thrust = self.position_output    # between position-loop runs: its last output
             elif loop is _Loop.POSITION:
                 psp = self.psp
                 yaw = self.yaw if psp.yaw_enu is None else psp.yaw_enu
@@ -154,6 +181,7 @@ class RotorLoops:
                 self.position_output = (q_sp, thrust)
             else:
                 q_sp, thrust = self.pos.update(body.p, body.v, self.hold_pos, self.yaw, descend=loop is _Loop.LAND)
+                self.position_output = (q_sp, thrust)
             tx, ty, tz = self.att.update(body.q, body.w, q_sp, integrate=integrate)
         return self.mixer.mix(thrust * self.mass * self.amax, tx, ty, tz)
 
