@@ -372,6 +372,12 @@ def _robust_goals(results: dict[str, CampaignResults]) -> list[GoalCheck]:
         precision = [c for c in re_.cases if c.label.startswith("precision")]
         if precision:
             out.append(_pooled_goal("realistic precision (eps 0.05): >= 90 % docked", precision, 0.90, None))
+    rx = results.get("realistic_px4")
+    if rx is not None:
+        camera = [c for c in rx.cases if c.label.endswith("camera, PX4") and "no camera" not in c.label]
+        if camera:
+            out.append(_pooled_goal("realistic, moderate, on real PX4, camera: >= 95 % docked, 0 collisions, peak cone "
+                                    "violation <= 2 deg", camera, 0.95, 2.0))
     rp = results.get("realistic_px4_precision")
     if rp is not None and rp.cases:
         out.append(_pooled_goal("realistic precision (eps 0.05) on real PX4, camera: >= 90 % docked", list(rp.cases),
@@ -572,6 +578,16 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   static 10/10, 0.95 / 9.20 deg, flying constant velocity 10/10, 6.79 / 49.56, flying circling 10/10, 1.90 / 12.71
   (1, 2 and 2 of 10 over 2 deg; with it 1, 2 and 3); precision 10/10 either way. EKF2's position error over whole
   flights grows from 1.13 / 0.95 to 1.29 / 1.10 cm (chaser / target).
+- *The loop rates.* The emulated flight controller ran its rate, attitude and position loops on every 1 kHz physics
+  step. PX4 runs its rate and attitude controllers on each gyro sample (HIL_SENSOR every 4 ms here: 250 Hz) and its
+  position controller on each local-position estimate (125 Hz in our PX4 SITL's ULog), the motors holding the last
+  output in between. `[sitl.attitude] loop_rate_hz` and `[sitl.position] loop_rate_hz` now set them (0: physics
+  rate, as `paper.toml` keeps); `configs/realistic.toml` runs 250 and 125 Hz. The loops are the same; the cascade's
+  response to a 10 deg roll step settles within 0.3 s either way (tests/test_sitl_loop_rates.py). Over seeds 1-20 of
+  the five moderate cases 2 of 100 trials cross the cone by more than 2 deg with them, 1 of 100 without (probes),
+  and the rows "1 kHz loops" above match the rows with them. It also makes the emulated vehicle cheaper to simulate:
+  the per-trial real-time factor on `configs/realistic.toml` went from 4.83 / 4.51x to 5.23 / 5.28x
+  (`benchmarks/sitl.py --runs 1 --px4-runs 0 --realistic-runs 3`, the commit before and this one alternated).
 
 Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
 the steps were made; probes on the same campaign file): the precision case docks 1/10 before both, 3/10 with the
@@ -670,14 +686,27 @@ before these two steps; the ablation table above is the current profile.
    cm lateral error costs the planner what a 0.1 rad tilt costs (r = 2), so in gusts it let the target's loose hold
    and the wash carry the chaser 7-14 cm off the docking axis into the capture sphere: over seeds 1-20 of the five
    moderate cases (static, kinematic constant velocity and circling, flying constant velocity and circling) 23 of
-   100 trials crossed the cone by more than 2 deg. With 30: 4 of 100 (static seed 3 and flying circling seed 16 are
-   go-arounds after a gust blew the chaser 0.7 m sideways, the window restarting there), with 100: 3 of 100; the
+   100 trials crossed the cone by more than 2 deg. With 30: 4 of 100 (three of them, static seed 3 and flying
+   circling seeds 14 and 16, are the planner's own sideways step of item 14, not a gust), with 100: 3 of 100; the
    precision case 20/20 at both (19/20 with 2). The price is control effort: the hover-deviation energy of seeds 11-20
    rises from 8-12 to 31-39 at 30 and 46-59 at 100 (the paper's E, dominated by g^2 x duration, by about 4 %); 30 is
    kept, and a weight between 2 and 30 was not measured over 20 seeds (10: 4 of 30 over 2 deg on seeds 11-20 of the
    static, constant-velocity and flying circling cases, against 3 at 30 and 13 at 2). Probes (seeds 1-20); the campaign rows above are with it; the PX4 moderate table above was
    measured before it (its rerun, 23 minutes, is next); the PX4 precision case is with it: 10/10, 0 collisions
    (before it also 10/10). Ablation rows "Table I lateral weight": the campaign before it.
+14. **A chaser in the cone climbs straight up when the docking corridor blocks** (`offboard/planning/planner.py`
+   `_detour`; both profiles, it changes nothing in the paper's scenarios). A flying target held by PX4's gains
+   drifts up to a metre in the gusts; when its predicted docking corridor came within an obstacle's clearance during
+   the final descent, the planner released the cone (as it should) and, the chaser being less than half the standoff
+   height above the docking point, sent it around the target as if it were beside or below it: 0.7 m sideways at
+   full tilt (35 deg commanded at once), from 0.2-0.3 m above the docking point. That step, not a gust as this page
+   said before, was the 45.9 deg of static seed 3 and the 16.2 deg of flying circling seed 14. A chaser above the
+   docking point and inside the cone now climbs straight up the axis to the standoff point (nothing of the target
+   is above it); one beside or below the target still goes around. Seeds 1-20 of the five moderate cases, the
+   emulated vehicle of the plant paragraph above (1 kHz loops): 4 -> 1 of 100 over 2 deg (left: kinematic constant
+   velocity seed 17, a target bobbing up into the chaser at 0.37 m/s in the last 10 cm); with the loop rates 2 of
+   100 (the same seed 17 and kinematic circling seed 17). The precision case 20/20 before and after. Probes; the
+   campaign rows above are with it.
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg

@@ -243,7 +243,7 @@ class ChaserCompanion:
             # a measurement of the relative velocity (noise velocity_noise_mps): the target filter's own velocity
             self.relative.add_velocity(t - self.cfg.estimator.telemetry_latency_s,
                                        self.target_filter.state()[1] - self.chaser_filter.velocity)
-        if self.thrust_scale is not None and self.plan is not None and self.stats.counters.setpoints_sent > 0:
+        if self.thrust_scale is not None and self.plan is not None and self.session.commands_fly:
             # only while our own thrust commands fly the vehicle (not in the autopilot's Hold before OFFBOARD)
             a_T = self.thrust_lag.a_T
             d = (accel + np.array([0.0, 0.0, self.cfg.world.gravity])) / a_T
@@ -321,6 +321,11 @@ class ChaserCompanion:
         if self._attitude is None:
             return 0.0, 0.0
         return tilt_from_attitude(self._attitude.quaternion_enu_flu)
+
+    def _holding_thrust(self) -> float:
+        """Specific thrust of a vehicle that holds its height at its measured tilt (tilt capped at 60 deg)."""
+        roll, pitch = self._tilt()
+        return self.cfg.world.gravity / max(math.cos(roll) * math.cos(pitch), 0.5)
 
     def _world_accel(self) -> np.ndarray:
         q = attitude_from_tilt(0.0, 0.0, self.yaw) if self._attitude is None else self._attitude.quaternion_enu_flu
@@ -455,7 +460,10 @@ class ChaserCompanion:
             self.stats.counters.setpoints_refused += 1
             log.error("setpoint refused before sending: %s", exc)
             return
-        self.thrust_lag.command(a_cmd)
+        # The thrust model follows who flies: our command once the vehicle flies our setpoints, else the thrust
+        # that holds it level against gravity at its measured tilt (the autopilot's own hold). Modelling commands
+        # PX4 does not fly yet made the disturbance estimate swing +-1.3 m/s^2 per replan before OFFBOARD.
+        self.thrust_lag.command(a_cmd if self.session.commands_fly else self._holding_thrust())
         self.stats.counters.setpoints_sent += 1
         self.stats.latency_s.append(self._wall() - rx_wall)
 

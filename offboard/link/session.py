@@ -23,7 +23,7 @@ from collections.abc import Callable, Mapping
 from offboard.link.place import GeoPoint, VehiclePlace
 from offboard.link.telemetry import GlobalOrigin, LinkEvent, LocalPosition, SystemTime, TimesyncReply, VehicleRestart
 from offboard.link.timebase import TimeBase
-from offboard.link.vehicle_link import VehicleLink
+from offboard.link.vehicle_link import MAV_CMD_DO_SET_MODE, VehicleLink
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +58,7 @@ class VehicleSession:
         self._streams_requested = False
         self._last_position_t: float | None = None
         self._last_offboard_request_t = -math.inf
+        self._offboard_request_wall: float | None = None   # the link's clock when OFFBOARD was last asked for
         self._hold_requested = False
         self.stream_requests = 0  # times the streams were (re-)requested
         self.restarts_seen = 0  # autopilot reboots noticed (its clock went backwards)
@@ -151,6 +152,21 @@ class VehicleSession:
         status = self.link.status
         return status is not None and status.offboard
 
+    @property
+    def commands_fly(self) -> bool:
+        """Our setpoints are what the vehicle flies: its last heartbeat reported OFFBOARD, or the autopilot accepted
+        our OFFBOARD request after that heartbeat (heartbeats come at 1 Hz; PX4 switches when it accepts). False
+        while it holds on its own with our setpoints streaming (PX4 takes OFFBOARD only once they stream)."""
+        status = self.link.status
+        if status is None:
+            return False
+        if status.offboard:
+            return True
+        ack = self.link.ack(MAV_CMD_DO_SET_MODE)
+        asked = self._offboard_request_wall
+        return (ack is not None and ack.accepted and asked is not None and not self._hold_requested
+                and ack.wall_time >= asked and ack.wall_time > status.last_heartbeat_wall)
+
     def request_offboard(self, t: float, period_s: float) -> bool:
         """Ask for OFFBOARD (arming first if disarmed) unless the autopilot is already in it or was asked less than
         ``period_s`` of vehicle time ago; True if asked. PX4 accepts OFFBOARD only while setpoints stream: the
@@ -160,6 +176,11 @@ class VehicleSession:
             return False
         if not status.armed:
             self.link.arm()
+        # the first request since the last heartbeat: an ack after it is the switch (a repeat while the heartbeat
+        # still shows the old mode must not void an ack already received)
+        asked = self._offboard_request_wall
+        if asked is None or asked <= status.last_heartbeat_wall:
+            self._offboard_request_wall = self.link.wall_time()
         self.link.set_offboard()
         self._last_offboard_request_t = t
         log.info("requesting OFFBOARD (vehicle in %s)", status.mode_name)

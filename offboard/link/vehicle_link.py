@@ -592,6 +592,10 @@ class VehicleLink:
         self.vehicle_time_s = t
         return t
 
+    def wall_time(self) -> float:
+        """The link's own clock (the one its arrival times, acks and heartbeats are stamped with)."""
+        return self._wall()
+
     # ---- acks -------------------------------------------------------------------------------------------------
     def last_ack(self, command: int) -> int | None:
         """MAV_RESULT of the latest COMMAND_ACK for ``command`` (None if none arrived yet)."""
