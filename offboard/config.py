@@ -45,6 +45,10 @@ class PlannerWeights(_Strict):
     # [0, 0, 0] here). It keeps a replan from answering a few centimetres per second of estimate noise with a step
     # of the attitude setpoint (scp.py).
     r_rate: NonNegVec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # Position weights while the cone is off (the transfer to the standoff and the hold there); None: ``q``. A
+    # lateral weight the final approach needs (realistic.toml) makes the transfer a sprint that overshoots the
+    # standoff; the cone's knots keep ``q``.
+    q_outside_cone: Vec3 | None = None
 
 
 class PlannerConfig(_Strict):

@@ -357,6 +357,10 @@ class ScpProblem:
         N, n, wt = self.N, self.n, pc.weights
         wp = np.tile(np.asarray(wt.q, float), (N, 1))
         wp[-1] = wt.q_f
+        wp_free = wp.copy()
+        if wt.q_outside_cone is not None:
+            wp_free[:-1] = np.asarray(wt.q_outside_cone, float)
+        self._wp_by_cone = {True: wp, False: wp_free}   # position weights with the cone on / off
         wv = np.full((N, 3), wt.q_v)
         wv[-1] = wt.q_v_f
         ws = np.tile([wt.q_att, wt.q_att, 0.0], (N, 1))
@@ -382,6 +386,15 @@ class ScpProblem:
             self.P.sort_indices()
         else:
             self.P = sp.diags(diag, format="csc")
+        # the P values with the cone off: the same pattern, only the position diagonal differs
+        self._two_costs = wt.q_outside_cone is not None
+        free = self.P.data.copy()
+        P = self.P
+        for c, w in zip(self.iP.ravel(), (2 * wp_free).ravel()):
+            lo, hi = P.indptr[c], P.indptr[c + 1]
+            free[lo + int(np.flatnonzero(P.indices[lo:hi] == c)[0])] = w
+        self._P_data_by_cone = {True: P.data.copy(), False: free}
+        self._P_cone = True       # which P the solver holds (it is built with the cone on)
         self._q = np.zeros(n)
         self._q[self.iSIG] = wt.rho_c
         self._q[self.iSOBS] = self._q[self.iSCOL] = wt.rho_s
@@ -430,8 +443,9 @@ class ScpProblem:
         dp = X[1:, PS] - ref.position[1:]
         dv = X[1:, VS] - ref.velocity[1:]
         du = U - self.u_cost_ref
+        wp = self._wp_by_cone[bool(ref.cone_active)]
         # ndarray.sum is np.sum's own reduction (np.add.reduce), without its dispatch
-        cost = float((self.wp * dp * dp).sum() + (self.wv * dv * dv).sum() + (self.ws * X[1:, SS] ** 2).sum()
+        cost = float((wp * dp * dp).sum() + (self.wv * dv * dv).sum() + (self.ws * X[1:, SS] ** 2).sum()
                      + (self.wu * du * du).sum())
         if self.rate_cost:
             c = self._input_changes(U, ref)
@@ -591,7 +605,8 @@ class ScpProblem:
             self._b_cone1[...] = 0.0
         # linear cost terms: gradients of the quadratic costs at the nominal
         q = self._q
-        self._q_p[...] = 2.0 * self.wp * (pk - ref.position[1:])
+        cone_on = bool(ref.cone_active)
+        self._q_p[...] = 2.0 * self._wp_by_cone[cone_on] * (pk - ref.position[1:])
         self._q_v[...] = 2.0 * self.wv * (v_bar[1:] - ref.velocity[1:])
         self._q_s[...] = 2.0 * self.ws * s_bar[1:]
         self._q_u[...] = 2.0 * self.wu * (U - self.u_cost_ref)
@@ -606,7 +621,11 @@ class ScpProblem:
             else:  # the other entries are the constants the last full update already wrote
                 positions, entries = self._a_changing
                 a_data = (positions, vals[entries])
-            self.solver.update(q=q, A_data=a_data, b=b)
+            p_data = None
+            if self._two_costs and cone_on is not self._P_cone:
+                p_data = self._P_data_by_cone[cone_on]
+                self._P_cone = cone_on
+            self.solver.update(q=q, A_data=a_data, b=b, P_data=p_data)
         sub = Subproblem(x0=x0, x_bar=X, u_bar=U, jac_s=js, jac_u=ju, acc_bar=acc, u_lo=lo, u_hi=hi,
                          obs_normal=normal, obs_offset=offset, col_grad=g, col_offset=col_off, ref=ref)
         self.last_subproblem = sub
