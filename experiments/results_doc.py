@@ -52,7 +52,8 @@ CAMPAIGNS = (
                   "Realistic world: each planner and estimator switch of configs/realistic.toml off, and all of them"),
     CampaignEntry("realistic_plant", "configs/campaigns/realistic_plant.toml",
                   "Realistic world: the emulated vehicle before it was measured against PX4 (the paper's white "
-                  "estimate noise, paper.toml's stiff Hold), each step undone alone and both"),
+                  "estimate noise, paper.toml's stiff Hold, every loop at 1 kHz), each step undone alone, and the "
+                  "three"),
     CampaignEntry("realistic_px4", "configs/campaigns/realistic_px4.toml",
                   "Realistic world on real PX4: both vehicles on PX4 SITL firmware beside the emulated flight "
                   "controller, moderate turbulence, with and without the docking camera "
@@ -584,10 +585,11 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   output in between. `[sitl.attitude] loop_rate_hz` and `[sitl.position] loop_rate_hz` now set them (0: physics
   rate, as `paper.toml` keeps); `configs/realistic.toml` runs 250 and 125 Hz. The loops are the same; the cascade's
   response to a 10 deg roll step settles within 0.3 s either way (tests/test_sitl_loop_rates.py). Over seeds 1-20 of
-  the five moderate cases 2 of 100 trials cross the cone by more than 2 deg with them, 1 of 100 without (probes),
-  and the rows "1 kHz loops" above match the rows with them. It also makes the emulated vehicle cheaper to simulate:
-  the per-trial real-time factor on `configs/realistic.toml` went from 4.83 / 4.51x to 5.23 / 5.28x
-  (`benchmarks/sitl.py --runs 1 --px4-runs 0 --realistic-runs 3`, the commit before and this one alternated).
+  the five moderate cases 2 of 100 trials cross the cone by more than 2 deg with them, 1 of 100 without (probes, on
+  the planner of 14, before 15 and 16), and the rows "1 kHz loops" above are within a trial of the rows with them.
+  It also makes the emulated vehicle cheaper to simulate: the per-trial real-time factor on `configs/realistic.toml`
+  went from 4.83 / 4.51x to 5.23 / 5.28x (`benchmarks/sitl.py --runs 1 --px4-runs 0 --realistic-runs 3`, the
+  commit before and this one alternated in one run); on the final code (with 15 and 16) 4.93, 5.32 and 5.04x in three runs, against 4.87 and 4.70x for the code before this step alternated with the first two.
 
 Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
 the steps were made; probes on the same campaign file): the precision case docks 1/10 before both, 3/10 with the
@@ -598,13 +600,17 @@ changed 0.21 m/s^2 rms from one replan to the next before both, 0.10 with both a
 precision trials, first 3 s of each mission; with the lateral weight of 13 the chaser's own livelier manoeuvres put
 it at 0.23 here and 0.29 on PX4). At moderate the two steps moved the cone counts by a trial or two
 either way (static 1, 0, 3 and 1 of 10 trials over 2 deg: before both, white noise, stiff Hold, both; circling
-flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is with the lateral
-weight of 13: precision 5/10, 2/10, 10/10 and 10/10; static 0, 0, 0 and 1 (the go-around of seed 3); circling
-flying target 1, 0, 3 and 0. PX4's looser
+flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is on this page's
+current planner (13-16) with the loop rates as the third step: before the three, white noise, stiff Hold, 1 kHz
+loops, all: precision 2/10, 3/10, 9/10, 10/10 and 10/10; static 3, 0, 1, 1 and 0 of 10 over 2 deg; circling flying
+target 1, 1, 0, 0 and 0 (with the target's own collision below in the white-noise, 1 kHz and all rows). PX4's looser
 Hold lets the flying target be blown off its path: in the circling case, seed 3, gusts of up to 7.8 m/s carried it
 1.1 m outside its circle and one of its rotors touched the obstacle (the one collision of the realistic campaign; the
-target's own, with the chaser 0.6 m above it, following). Every number in items 4-12 below was measured on the emulated vehicle
-before these two steps; the ablation table above is the current profile.
+target's own, with the chaser 0.6 m above it, following). Its mechanism: the Hold's slow velocity integrator
+(MPC_XY_VEL_I_ACC 0.4) had wound up against 5-6 m/s of wind along +x; when the gust turned to -y within 3 s it drove
+the target along -x at 1 m/s, 0.5-1.2 m past its setpoint, into the obstacle. It is left as measured: the target's own
+companion does not yet keep a margin from the map's obstacles. Every number in items 4-12 below was measured on the
+emulated vehicle before these steps; the ablation table above is the current profile.
 
 4. **Chaser disturbance process noise 5.0 instead of Table I's 0.5** (`estimator.chaser_process_cov`, realistic
    only). Moderate Dryden turbulence (sigma_u 3 m/s at 10 ft) plus gusts moves the disturbance acceleration far
@@ -691,9 +697,9 @@ before these two steps; the ablation table above is the current profile.
    precision case 20/20 at both (19/20 with 2). The price is control effort: the hover-deviation energy of seeds 11-20
    rises from 8-12 to 31-39 at 30 and 46-59 at 100 (the paper's E, dominated by g^2 x duration, by about 4 %); 30 is
    kept, and a weight between 2 and 30 was not measured over 20 seeds (10: 4 of 30 over 2 deg on seeds 11-20 of the
-   static, constant-velocity and flying circling cases, against 3 at 30 and 13 at 2). Probes (seeds 1-20); the campaign rows above are with it; the PX4 moderate table above was
-   measured before it (its rerun, 23 minutes, is next); the PX4 precision case is with it: 10/10, 0 collisions
-   (before it also 10/10). Ablation rows "Table I lateral weight": the campaign before it.
+   static, constant-velocity and flying circling cases, against 3 at 30 and 13 at 2). Probes (seeds 1-20); the
+   campaign rows above, PX4's included, are with it (and with 15: outside the cone Table I's weights again).
+   Ablation rows "Table I lateral weight": the campaign before it.
 14. **A chaser in the cone climbs straight up when the docking corridor blocks** (`offboard/planning/planner.py`
    `_detour`; both profiles, it changes nothing in the paper's scenarios). A flying target held by PX4's gains
    drifts up to a metre in the gusts; when its predicted docking corridor came within an obstacle's clearance during
@@ -707,6 +713,32 @@ before these two steps; the ablation table above is the current profile.
    velocity seed 17, a target bobbing up into the chaser at 0.37 m/s in the last 10 cm); with the loop rates 2 of
    100 (the same seed 17 and kinematic circling seed 17). The precision case 20/20 before and after. Probes; the
    campaign rows above are with it.
+15. **Table I's position weights outside the cone** (`planner.weights.q_outside_cone` = [2, 2, 5] in
+   `configs/realistic.toml`, `q` = [30, 30, 5] of 13 kept for the cone's knots; one solver, its P values switched in
+   place when the cone switches). With the lateral weight everywhere the transfer to the standoff was a 3-4 m/s
+   sprint that overshot the standoff point by 0.4-0.6 m; the paper's cone window opens on the first pass within
+   `cone_lateral_threshold` (0.25 m) of the axis, so the chaser swinging back out at 0.6 m above the docking point
+   counted as a cone crossing. Over seeds 1-20 of the five moderate cases (with 16 below): 8 of 100 over 2 deg, four
+   of them such early swings (static seeds 10 and 19, flying constant velocity seeds 10 and 19, at 1.6-2.7 s);
+   with Table I's weights outside the cone 4 of 100, none early (static 14, kinematic constant velocity 17, flying
+   constant velocity 14, flying circling 18: all in the last 0.1 s before the latch, 5-16 cm above the docking
+   point). The precision case 20/20 either way. Probes; the campaign rows above are with it.
+16. **The companion's thrust model follows who flies the vehicle** (`offboard/app/companion.py`,
+   `VehicleSession.commands_fly`; both profiles; found on PX4). PX4 accepts OFFBOARD only once setpoints stream, so
+   the companion streams them for a moment while PX4 still holds in AUTO.LOITER, and PX4's heartbeat, at 1 Hz, tells
+   the switch up to a second late. The chaser filter's thrust model took every streamed command as flown; while PX4
+   held on its own the difference went into the disturbance estimate, which swung between +0.4 and -1.3 m/s^2 on the
+   vertical from one replan to the next (PX4, moderate, static target with the camera, seed 7: the replans, replayed
+   offline from the run log, reproduce it). With the obstacle between the chaser's start and the target, the plans
+   flipped between over and under it with the estimate; once OFFBOARD took, the chaser flew an "under" plan down to
+   0.28 m, left the companion's geofence, was handed to PX4's Hold and drifted into the target (91 contact
+   episodes, not docked; the first run of the PX4 campaign on this page's code before this fix). Now the companion
+   models its commands only when the heartbeat says OFFBOARD or PX4 has accepted its OFFBOARD request since the last
+   heartbeat (the ack arrives within a step of the switch), and before that the thrust that holds the vehicle level
+   at its measured tilt (tests/test_companion_thrust_model.py). On the emulated vehicle the window is one 20-40 ms
+   step: the first disturbance estimate moves by 0.3 m/s^2 on the vertical, and that alone moved the moderate
+   counts over seeds 1-20 from 2 to 8 of 100 over 2 deg before 15 (which trials cross is that sensitive to a first
+   replan: their gusts decide).
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
@@ -740,38 +772,35 @@ instead of 20 s: 5/10. Planning with a cone 5 or 10 deg narrower than the dockin
 probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, but on the two flying moving targets
 8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
 
-Together (campaign "realistic", seeds 1-10, with the emulated vehicle measured against PX4 above and the lateral
-weight of 13): moderate turbulence with the wash on, static 10/10, 4.59 / 45.94 deg (before the switches 9/10,
-25.75 / 79.16), constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions),
-circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying
-target (its companion commands them to its own flight controller) 10/10, 0.00 / 0.00 deg both, the circling one
-with the target's own collision (above: two contacts of its rotor with the obstacle, seed 3); severe with the wash
-on 10/10, 1.13 / 5.82 deg; light 10/10, 0.00 / 0.00; precision (eps 0.05) 10/10, no collision, 7.64 s mean dock
-time (20/20 over seeds 1-20, a probe). With the wash off: light and moderate 10/10 at 0.00 deg, severe 10/10, 1.09
-/ 10.93. The moderate goal (>= 95 % docked, no collision, <= 2 deg) is not met: one of the 50 moderate trials
-crosses the cone by more than 2 deg (static seed 3, 45.9 deg: a gust blew the chaser 0.7 m sideways at 0.17 m above
-the docking point, a go-around, and the metric's window restarts there), and the flying circling target hits the
-obstacle in one. Over seeds 1-20 (probes) 4 of the 100 moderate trials cross by more than 2 deg (static seed 3,
-constant velocity seed 17, flying circling seeds 14 and 16, two of them go-arounds); with Table I's lateral weight
-23 of 100, and 14 of 100 on the emulated vehicle before it was measured against PX4 (seeds 11-20 were the harder
-half there: 18 of 50, and 10 of 50 before; seeds 11, 13, 14 and 17 recur across cases: their gusts). Before the
-lateral weight the crossings had one shape, entering the capture sphere 7-14 cm off the axis at 7-19 cm height
-for 0.1-0.4 s while the target bobbed in the wash; a looser relative-velocity noise in the relative track (0.06
-m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better (probes), and the
-glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above; PX4's precision
-landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of 50 over 2 deg
-and the precision case 5/10. The precision goal is met on
-both flight controllers: 10/10 here and 10/10 on real PX4 with the camera (table "Realistic world on real PX4: the
-precision case", seeds 1-10, 0 collisions). Real PX4 in the moderate world (table "Realistic world on real PX4",
-seeds 1-10, both vehicles, with the docking camera, on a PX4 vehicle its own MAVLink component,
-`sitl/docking_camera_device.py`, and the GNSS offset above; measured with Table I's lateral weight, before 13, which
-a 23-minute PX4 rerun has not yet measured here): static 10/10, 0.78 / 7.85 deg, the flying
-constant-velocity target 10/10, 2.99 / 27.92 deg, the flying circling target 10/10, 15.07 / 141.95 deg (seed 6: the
-chaser's interface pressed 1.6 cm past the target's, on the axis, at 0.3 m/s relative speed, before the latch
-closed 1.4 s later), 0 collisions; over 2 deg 1, 2 and 3 of 10 (the emulated flight controller with the same
-weight: 1, 0 and 2). PX4 trials are not bit-reproducible (several processes): two runs before this one, without the GNSS offset,
-read 1, 2 and 2 and 2, 2 and 5 of 10. Without the camera: PX4 10/10, 6.63 / 22.86 deg, the emulated flight
-controller 10/10, 1.97 / 11.60 deg. PX4's position hold sits 0.2-0.5 m off its setpoint for
+Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, with 13-16):
+moderate turbulence with the wash on, static 10/10, 0.00 / 0.00 deg (before the switches 9/10, 25.75 / 79.16),
+constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 /
+0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target (its companion
+commands them to its own flight controller) 10/10, 0.00 / 0.00 deg both, the circling one with the target's own
+collision (above: four contacts of its rotor with the obstacle, seed 3); severe with the wash on 10/10, 1.63 /
+16.32 deg; light 10/10, 0.00 / 0.00; precision (eps 0.05) 10/10, no collision, 7.56 s mean dock time (20/20 over
+seeds 1-20, a probe). With the wash off: light and moderate 10/10 at 0.00 deg, severe 10/10, 0.00 / 0.00. The
+moderate goal (>= 95 % docked, no collision, <= 2 deg) is met on docking and on the cone for these seeds (50/50,
+no trial over 2 deg) and missed on collisions: the flying circling target hits the obstacle in one trial, on its
+own. Over seeds 1-20 (probes) 4 of the 100 moderate trials cross the cone by more than 2 deg, each in the last
+0.1 s before the latch, 5-16 cm above the docking point with the target bobbing in the wash (15); the profile
+before this page's 14-16 crossed in 4 of 100 as well, three of them its planner's own sideways step (14); with
+Table I's lateral weight 23 of 100, and 14 of 100 on the emulated vehicle before it was measured against PX4
+(seeds 11, 13, 14 and 17 recur across cases: their gusts). A looser relative-velocity noise in the relative track
+(0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better (probes),
+and the glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above; PX4's
+precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of 50
+over 2 deg and the precision case 5/10. The precision goal is met on both flight controllers: 10/10 here and
+10/10 on real PX4 with the camera (0 collisions, 10.90 s mean dock time) (table "Realistic world on real PX4: the precision case", seeds 1-10).
+Real PX4 in the moderate world (table "Realistic world on real PX4", seeds 1-10, both vehicles, with the docking
+camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; this
+page's code): static 10/10, 0.00 / 0.00 deg, the flying constant-velocity target 10/10, 1.26 / 12.55 deg, the flying
+circling target 10/10, 0.17 / 1.71 deg, 0 collisions: 30/30 docked and 1 of 30 over 2 deg (constant velocity seed
+4, 12.6 deg at the latch, 6 cm above the docking point), against 6 of 30 before 13-16. The PX4 moderate goal is missed
+by that one trial. Without the camera: PX4 10/10, 3.84 / 21.35 deg (3 of 10 over 2 deg), the emulated flight
+controller 10/10, 1.62 / 11.28 deg (3 of 10). PX4 trials are not bit-reproducible (several processes): earlier runs on earlier code
+read 1, 2 and 3, 1, 2 and 2, and 2, 2 and 5 of 10 over 2 deg (static, flying constant velocity, flying circling).
+PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
 and under 0.10 m/s, none beyond twice that) 2/3, and with the window at 0.3 m

@@ -14,8 +14,8 @@ from typing import Any, Literal
 from pydantic import Field, ValidationError
 
 from dockconfig.loader import ConfigFileError, describe_validation_error, read_config_data
-from dockconfig.schema import (DockingConfig, HullConfig, NonNegVec3, Obstacle, ScenarioConfig, Vec3, VehicleConfig,
-                               VehiclesConfig, WorldConfig, hover_thrust_problem)
+from dockconfig.schema import (DockingConfig, HullConfig, NonNegVec3, Obstacle, PosVec3, ScenarioConfig, Vec3,
+                               VehicleConfig, VehiclesConfig, WorldConfig, hover_thrust_problem)
 from dockconfig.schema import Strict as _Strict
 
 __all__ = ["ConfigError", "DockingConfig", "Obstacle", "OffboardConfig", "ScenarioConfig", "VehicleConfig",
@@ -48,7 +48,7 @@ class PlannerWeights(_Strict):
     # Position weights while the cone is off (the transfer to the standoff and the hold there); None: ``q``. A
     # lateral weight the final approach needs (realistic.toml) makes the transfer a sprint that overshoots the
     # standoff; the cone's knots keep ``q``.
-    q_outside_cone: Vec3 | None = None
+    q_outside_cone: PosVec3 | None = None
 
 
 class PlannerConfig(_Strict):

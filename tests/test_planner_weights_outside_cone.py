@@ -61,6 +61,7 @@ def test_the_realistic_profile_transfers_on_table_i_weights_and_approaches_on_th
     assert load_offboard_config(CONFIGS / "paper.toml").planner.weights.q_outside_cone is None
 
 
-def test_a_bad_outside_weight_is_a_config_error_naming_the_key():
+@pytest.mark.parametrize("bad", [[2.0, 2.0], [2.0, 0.0, 5.0], [2.0, -1.0, 5.0]])
+def test_a_bad_outside_weight_is_a_config_error_naming_the_key(bad):
     with pytest.raises(ConfigError, match=r"planner\.weights\.q_outside_cone"):
-        load_offboard_config(CONFIGS / "paper.toml", {"planner": {"weights": {"q_outside_cone": [2.0, 2.0]}}})
+        load_offboard_config(CONFIGS / "paper.toml", {"planner": {"weights": {"q_outside_cone": bad}}})
