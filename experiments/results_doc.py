@@ -528,7 +528,7 @@ emulated attitude loop can be detuned on the plant side (`sitl.attitude.time_sca
 divided by it). On the paper's world the planner as it was already holds such a plant: the mismatch campaign (mass
 +-20 %, hover thrust +-15 %, attitude loop twice as slow, 40 ms more telemetry latency, 0.5 deg attitude noise,
 and all of it at once in the bad direction) docks 80/80 with no collision and 0.00 deg peak cone violation, dock
-time 4.50-5.25 s (the disturbance state w absorbs the thrust and mass errors: it is an acceleration, not a wind
+time 4.51-5.11 s (the disturbance state w absorbs the thrust and mass errors: it is an acceleration, not a wind
 through drag). The realistic world is where it fails: turbulence, the wash, a flying target and sensor errors
 (campaign "realistic" before the switches below: moderate turbulence with the wash on, static target 9/10 with
 25.75 / 79.16 deg mean / max peak cone violation, constant-velocity target 10/10 with 43.04 / 105.19 deg and 9
@@ -738,7 +738,12 @@ emulated vehicle before these steps; the ablation table above is the current pro
    at its measured tilt (tests/test_companion_thrust_model.py). On the emulated vehicle the window is one 20-40 ms
    step: the first disturbance estimate moves by 0.3 m/s^2 on the vertical, and that alone moved the moderate
    counts over seeds 1-20 from 2 to 8 of 100 over 2 deg before 15 (which trials cross is that sensitive to a first
-   replan: their gusts decide).
+   replan: their gusts decide). "A held capture on real PX4" was rerun with it: static 10/10 at 0.00 deg as
+   before; constant velocity 9/10 (10/10 before): in seed 9 the chaser followed the target 0.21-0.40 m above the
+   docking point for 50 s, never inside the 0.21 m capture sphere, until the target's path reached the geofence. That
+   looks like a vertical offset between the two PX4 estimates that the companion cannot see (the relative height
+   it plans on is not the true one), not the thrust model; not yet verified. "Real PX4 in the loop" (issue 11) was
+   measured before this fix and not rerun (25 minutes of PX4 trials).
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
@@ -811,7 +816,7 @@ companion knows 20, attitude noise; measured before the camera): static 0/10 (ti
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0
 collisions, against 3/10 with 269 and 4/10 with 34 collision episodes for the planner before the switches. On the
 paper's world the switches are slower and no safer (mismatch campaign, "new planner" rows: 80/80, 0.00 deg, 0
-collisions, dock time 5.83-7.46 s against 4.50-5.25 s), so they stay off there and the paper's tables are
+collisions, dock time 6.06-7.64 s against 4.51-5.11 s), so they stay off there and the paper's tables are
 unchanged.
 """
 
