@@ -740,10 +740,12 @@ emulated vehicle before these steps; the ablation table above is the current pro
    counts over seeds 1-20 from 2 to 8 of 100 over 2 deg before 15 (which trials cross is that sensitive to a first
    replan: their gusts decide). "A held capture on real PX4" was rerun with it: static 10/10 at 0.00 deg as
    before; constant velocity 9/10 (10/10 before): in seed 9 the chaser followed the target 0.21-0.40 m above the
-   docking point for 50 s, never inside the 0.21 m capture sphere, until the target's path reached the geofence. That
-   looks like a vertical offset between the two PX4 estimates that the companion cannot see (the relative height
-   it plans on is not the true one), not the thrust model; not yet verified. "Real PX4 in the loop" (issue 11) was
-   measured before this fix and not rerun (25 minutes of PX4 trials).
+   docking point for 50 s, never inside the 0.21 m capture sphere, until the target's path reached the geofence. The
+   two EKF2 heights drifted apart: from 22 s on the chaser's estimate read 0.02-0.15 m low and the target's 0.10-0.14 m
+   high (the plan records against truth), so the companion planned on a relative height of 0.10-0.14 m where the true
+   one was 0.21-0.39 m. This profile has no docking camera to see it (the realistic one has); it is PX4's estimate, not
+   the thrust model. "Real PX4 in the loop" (issue 11) was measured before this fix and not rerun (25 minutes of PX4
+   trials).
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
