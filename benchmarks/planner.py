@@ -96,7 +96,7 @@ def cvxpy_subproblem(scp: ScpProblem, sub: Subproblem):
     if ref.cone_active:
         E = Pv[scp.cone_k - 1] - ref.cone_apex[scp.cone_k]
         cons.append(cp.norm(E, 2, axis=1) * scp.cos_cone <= -(E @ scp.axis) + sig)
-    cost = (cp.sum(cp.multiply(scp.wp, cp.square(Pv - ref.position[1:])))
+    cost = (cp.sum(cp.multiply(scp.position_weights(ref.cone_active), cp.square(Pv - ref.position[1:])))
             + cp.sum(cp.multiply(scp.wv, cp.square(Vv - ref.velocity[1:])))
             + cp.sum(cp.multiply(scp.ws, cp.square(Sv)))
             + cp.sum(cp.multiply(scp.wu, cp.square(Uv - scp.u_hover)))

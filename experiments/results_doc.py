@@ -581,7 +581,8 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   flights grows from 1.13 / 0.95 to 1.29 / 1.10 cm (chaser / target).
 - *The loop rates.* The emulated flight controller ran its rate, attitude and position loops on every 1 kHz physics
   step. PX4 runs its rate and attitude controllers on each gyro sample (HIL_SENSOR every 4 ms here: 250 Hz) and its
-  position controller on each local-position estimate (125 Hz in our PX4 SITL's ULog), the motors holding the last
+  position controller on each local-position estimate (vehicle_local_position is logged at 125 Hz in our PX4 SITL's
+  ULog; the logged rate, which I take for the estimate's), the motors holding the last
   output in between. `[sitl.attitude] loop_rate_hz` and `[sitl.position] loop_rate_hz` now set them (0: physics
   rate, as `paper.toml` keeps); `configs/realistic.toml` runs 250 and 125 Hz. The loops are the same; the cascade's
   response to a 10 deg roll step settles within 0.3 s either way (tests/test_sitl_loop_rates.py). Over seeds 1-20 of
@@ -722,7 +723,8 @@ emulated vehicle before these steps; the ablation table above is the current pro
    of them such early swings (static seeds 10 and 19, flying constant velocity seeds 10 and 19, at 1.6-2.7 s);
    with Table I's weights outside the cone 4 of 100, none early (static 14, kinematic constant velocity 17, flying
    constant velocity 14, flying circling 18: all in the last 0.1 s before the latch, 5-16 cm above the docking
-   point). The precision case 20/20 either way. Probes; the campaign rows above are with it.
+   point). The precision case 20/20 either way. Probes on the emulated flight controller (PX4 flew the campaign
+   "realistic_px4" with it, below, not these 100 trials); the campaign rows above are with it.
 16. **The companion's thrust model follows who flies the vehicle** (`offboard/app/companion.py`,
    `VehicleSession.commands_fly`; both profiles; found on PX4). PX4 accepts OFFBOARD only once setpoints stream, so
    the companion streams them for a moment while PX4 still holds in AUTO.LOITER, and PX4's heartbeat, at 1 Hz, tells
@@ -734,9 +736,10 @@ emulated vehicle before these steps; the ablation table above is the current pro
    0.28 m, left the companion's geofence, was handed to PX4's Hold and drifted into the target (91 contact
    episodes, not docked; the first run of the PX4 campaign on this page's code before this fix). Now the companion
    models its commands only when the heartbeat says OFFBOARD or PX4 has accepted its OFFBOARD request since the last
-   heartbeat (the ack arrives within a step of the switch), and before that the thrust that holds the vehicle level
+   heartbeat (the ack arrives within two 20 ms steps of the switch, test), and before that the thrust that holds the vehicle level
    at its measured tilt (tests/test_companion_thrust_model.py). On the emulated vehicle the window is one 20-40 ms
-   step: the first disturbance estimate moves by 0.3 m/s^2 on the vertical, and that alone moved the moderate
+   step: the first disturbance estimate moves by 0.4 m/s^2 on the vertical (-0.27 -> +0.11, paper world, calm air,
+   seed 1), and that alone moved the moderate
    counts over seeds 1-20 from 2 to 8 of 100 over 2 deg before 15 (which trials cross is that sensitive to a first
    replan: their gusts decide). "A held capture on real PX4" was rerun with it: static 10/10 at 0.00 deg as
    before; constant velocity 9/10 (10/10 before): in seed 9 the chaser followed the target 0.21-0.40 m above the

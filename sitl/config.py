@@ -99,7 +99,7 @@ class PositionGains(_Strict):
     landed_speed: float = Field(default=0.1, gt=0)     # |v| below this while touching the ground ...
     landed_time_s: float = Field(default=0.3, gt=0)    # ... for this long -> landed
     # How often the position loop runs, Hz; 0: with every attitude-loop run. PX4 runs it on each
-    # vehicle_local_position, 125 Hz in our PX4 SITL (its ULog). A whole number of attitude-loop periods.
+    # vehicle_local_position, which our PX4 SITL's ULog holds at 125 Hz. A whole number of attitude-loop periods.
     loop_rate_hz: float = Field(default=0.0, ge=0.0)
 
 
@@ -273,13 +273,14 @@ def load_sitl_config(path: str | Path, overrides: dict[str, Any] | None = None) 
         if rate == 0.0:
             continue
         steps = 1.0 / (rate * cfg.sitl.physics_dt)
+        whole = loop_steps(rate, cfg.sitl.physics_dt)
         base = att_steps if unit else 1
-        if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6 or round(steps) % base:
+        if steps < 1.0 - 1e-9 or abs(steps - whole) > 1e-6 or whole % base:
             what = "attitude-loop periods" if unit else "physics steps"
             raise SitlConfigError(f"{path}: {key}: {rate:g} Hz is not a whole number of {what} "
                                   f"(sitl.physics_dt {cfg.sitl.physics_dt:g} s)")
         if unit is None:
-            att_steps = int(round(steps))
+            att_steps = whole
     return cfg
 
 

@@ -25,7 +25,8 @@ from offboard.estimation.planner_disturbance import PlannerDisturbance
 from offboard.estimation.relative_track import RelativeTrack
 from offboard.estimation.target_filter import TargetFilter
 from offboard.estimation.thrust_lag import ThrustLag
-from offboard.link.frames import ThrustMap, attitude_from_tilt, quat_rotate, thrust_accel_world, tilt_from_attitude
+from offboard.link.frames import (ThrustMap, attitude_from_tilt, quat_rotate, thrust_accel_world, thrust_direction,
+                                  tilt_from_attitude)
 from offboard.app.mission import Mission, MissionInputs, MissionPhase, MissionSettings
 from offboard.app.preflight import Preflight, PreflightSettings
 from offboard.planning.planner import ChaserEstimate, Phase, Plan, Planner, PlannerInputError, TargetPrediction
@@ -325,7 +326,7 @@ class ChaserCompanion:
     def _holding_thrust(self) -> float:
         """Specific thrust of a vehicle that holds its height at its measured tilt (tilt capped at 60 deg)."""
         roll, pitch = self._tilt()
-        return self.cfg.world.gravity / max(math.cos(roll) * math.cos(pitch), 0.5)
+        return self.cfg.world.gravity / max(float(thrust_direction(roll, pitch)[2]), 0.5)
 
     def _world_accel(self) -> np.ndarray:
         q = attitude_from_tilt(0.0, 0.0, self.yaw) if self._attitude is None else self._attitude.quaternion_enu_flu

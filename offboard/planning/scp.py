@@ -366,7 +366,7 @@ class ScpProblem:
         ws = np.tile([wt.q_att, wt.q_att, 0.0], (N, 1))
         ws[-1] = [wt.q_att_f, wt.q_att_f, 0.0]
         wu = np.tile(np.asarray(wt.r, float), (N, 1))
-        self.wp, self.wv, self.ws, self.wu, self.rho_u = wp, wv, ws, wu, wt.rho_u
+        self.wv, self.ws, self.wu, self.rho_u = wv, ws, wu, wt.rho_u
         self.rho_nu, self.rho_c, self.rho_s = wt.rho_nu, wt.rho_c, wt.rho_s
         diag = np.zeros(n)
         diag[self.iP] = 2 * wp
@@ -438,12 +438,16 @@ class ScpProblem:
                                  tol=pc.solver_tol)
 
     # ------------------------------------------------------------------ costs on trajectories
+    def position_weights(self, cone_active: bool) -> np.ndarray:
+        """(N, 3) position weights of knots 1..N: ``q`` with the cone on, ``q_outside_cone`` (if set) with it off."""
+        return self._wp_by_cone[bool(cone_active)]
+
     def trajectory_cost(self, X: np.ndarray, U: np.ndarray, ref: ScpReference) -> float:
         """Stage + terminal cost (no proximal term, no penalties) of knots 1..N and inputs 0..N-1."""
         dp = X[1:, PS] - ref.position[1:]
         dv = X[1:, VS] - ref.velocity[1:]
         du = U - self.u_cost_ref
-        wp = self._wp_by_cone[bool(ref.cone_active)]
+        wp = self.position_weights(ref.cone_active)
         # ndarray.sum is np.sum's own reduction (np.add.reduce), without its dispatch
         cost = float((wp * dp * dp).sum() + (self.wv * dv * dv).sum() + (self.ws * X[1:, SS] ** 2).sum()
                      + (self.wu * du * du).sum())
@@ -606,7 +610,7 @@ class ScpProblem:
         # linear cost terms: gradients of the quadratic costs at the nominal
         q = self._q
         cone_on = bool(ref.cone_active)
-        self._q_p[...] = 2.0 * self._wp_by_cone[cone_on] * (pk - ref.position[1:])
+        self._q_p[...] = 2.0 * self.position_weights(cone_on) * (pk - ref.position[1:])
         self._q_v[...] = 2.0 * self.wv * (v_bar[1:] - ref.velocity[1:])
         self._q_s[...] = 2.0 * self.ws * s_bar[1:]
         self._q_u[...] = 2.0 * self.wu * (U - self.u_cost_ref)
