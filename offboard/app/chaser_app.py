@@ -132,8 +132,8 @@ def run_chaser(
                           ("device_detection_age_next_ms", next_ages)):
             if ages:
                 ages_ms = [1e3 * a for a in ages]
-                summary[key] = {"n": len(ages_ms), "min": min(ages_ms), "p50": float(np.percentile(ages_ms, 50)),
-                                "max": max(ages_ms)}
+                p10, p50 = (float(v) for v in np.percentile(ages_ms, [10, 50]))
+                summary[key] = {"n": len(ages_ms), "min": min(ages_ms), "p10": p10, "p50": p50, "max": max(ages_ms)}
         log.info("summary %s", summary)
         run_log.write("summary", **summary)
         return summary

@@ -40,7 +40,12 @@ def test_docking_camera_on_px4_feeds_the_relative_track_on_px4s_boot_clock(tmp_p
     assert after is not None and after["n"] > 100
     assert ages["p50"] < LATENCY_MS < after["p50"]
     assert abs(0.5 * (ages["p50"] + after["p50"]) - LATENCY_MS) <= 10.0
-    assert after["min"] >= LATENCY_MS - 10.0
+    # A detection that skipped the latency would read 0-20 ms against the next stamp. The low tail is a percentile,
+    # not the minimum: on a loaded 2-core machine one PX4 stamp in ~150 has trailed its clock by 17 ms (next 23 ms,
+    # CI of 31187a2), which is scheduling, not the camera.
+    assert after["p10"] >= LATENCY_MS - 10.0
+    # every detection on PX4's boot clock: none off by the boot offset (12 s), however the machine is loaded
+    assert -1000.0 < ages["min"] and after["max"] < LATENCY_MS + 1000.0
     # the relative track moved the docking point off the two estimates' (the planner's target offset)
     offsets = [r["target_offset"] for r in map(json.loads, (run_dir / "offboard" / "offboard.jsonl").open())
                if r.get("kind") == "plan"]
