@@ -226,6 +226,11 @@ class MissionConfig(_Strict):
     # default quad, needs wider ones)
     preflight_position_tolerance_m: float = Field(default=0.15, gt=0, le=2.0)
     preflight_speed_tolerance_mps: float = Field(default=0.10, gt=0, le=1.0)
+    # The target companion's keep-out (offboard/app/target_keepout.py): a shell of obstacle radius + hull extent +
+    # this margin that its path setpoints never pull into (off: the paper's target); the push out, m/s per m.
+    target_keepout: bool = False
+    target_keepout_margin_m: float = Field(default=0.6, ge=0, le=5.0)
+    target_keepout_gain_per_s: float = Field(default=5.0, gt=0, le=50.0)
 
 
 class OffboardConfig(_Strict):

@@ -166,7 +166,8 @@ def run_target(
             time.sleep(0.001)
         return {"published": publisher.seq, "withheld": publisher.withheld,
                 "sharing": companion.session.sharing_status, "link": asdict(link.counters),
-                "preflight": companion.preflight.phase.value}
+                "preflight": companion.preflight.phase.value,
+                "keepout_samples": 0 if motion is None else motion.keepout_samples}
     finally:
         link.close()
         zenoh.close()

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from offboard.app.preflight import Preflight
+from offboard.app.target_keepout import KeepOutShells
 from offboard.config import OffboardConfig
 from offboard.link.telemetry import LocalPosition
 from offboard.link.vehicle_link import VehicleLink
@@ -52,15 +53,19 @@ class TargetPath:
 
 class TargetMotionCommander:
     """Owns the motion's start time and the OFFBOARD request timing. Waits until ``ready()`` (the chaser is at its
-    start), then streams the path on every sample; sends only through the link, reads only vehicle time."""
+    start), then streams the path on every sample; sends only through the link, reads only vehicle time. With
+    ``keepout`` the setpoint stays out of the map's obstacle shells (``keepout_samples`` counts the samples it
+    moved)."""
 
     def __init__(self, link: VehicleLink, path: TargetPath, yaw_enu: float, ready: Callable[[], bool],
-                 command_period_s: float = 1.0) -> None:
+                 command_period_s: float = 1.0, keepout: KeepOutShells | None = None) -> None:
         self.link = link
         self.path = path
         self.yaw_enu = yaw_enu
         self.ready = ready
         self.command_period_s = command_period_s
+        self.keepout = keepout
+        self.keepout_samples = 0
         self.start_time_s: float | None = None
         self._last_request_t = -math.inf
 
@@ -70,7 +75,7 @@ class TargetMotionCommander:
         path = TargetPath(sc.target_motion, tuple(float(v) for v in sc.target_start),
                           tuple(float(v) for v in sc.target_velocity), float(sc.target_circle_radius_m),
                           float(sc.target_circle_speed_mps))
-        return cls(link, path, math.radians(sc.yaw_deg), ready)
+        return cls(link, path, math.radians(sc.yaw_deg), ready, keepout=KeepOutShells.for_target(cfg))
 
     def step(self, sample: LocalPosition, preflight: Preflight) -> None:
         """One command on the newest sample (world frame); the local setpoint is the world one minus the origin."""
@@ -86,6 +91,12 @@ class TargetMotionCommander:
             self.start_time_s = t
             log.info("target motion %s starts at t=%.2f", self.path.kind, t)
         p, v = self.path.nominal(t - self.start_time_s)
+        if self.keepout is not None:
+            p, v, moved = self.keepout.apply(sample.position_enu, p, v)
+            if moved:
+                if self.keepout_samples == 0:
+                    log.info("target keep-out: setpoint moved off an obstacle at t=%.2f", t)
+                self.keepout_samples += 1
         try:
             self.link.send_position_target(p - preflight.origin_enu, self.yaw_enu, int(round(t * 1000)),
                                            velocity_enu=v)
