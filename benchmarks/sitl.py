@@ -263,8 +263,14 @@ def main() -> int:
               f"{statistics.median(sitl_rtfs):>11.2f}x {'':>10}")
         for name, runs in trials.items():
             print_trials(name, runs)
-    ok = statistics.median(rtfs) >= 10.0 and abs(err) <= 2.0
-    print(f"\nresult: {'PASS' if ok else 'BELOW TARGET'} (shared 2-core machine: timings are noisy)")
+    # the verdict covers every target printed above (issue 14's per-trial one included), and says which missed
+    checks = {"lockstep RTF >= 10x": statistics.median(rtfs) >= 10.0, "real time within 2 %": abs(err) <= 2.0}
+    if args.realistic_runs > 0:
+        for name, runs in trials.items():
+            checks[f"{name} per-trial RTF >= 5x"] = statistics.median(r["rtf"] for r in runs) >= 5.0
+    missed = [k for k, v in checks.items() if not v]
+    print(f"\nresult: {'PASS' if not missed else 'BELOW TARGET: ' + ', '.join(missed)} "
+          "(shared 2-core machine: timings are noisy)")
     return 0
 
 

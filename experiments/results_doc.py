@@ -590,7 +590,10 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   the planner of 14, before 15 and 16), and the rows "1 kHz loops" above are within a trial of the rows with them.
   It also makes the emulated vehicle cheaper to simulate: the per-trial real-time factor on `configs/realistic.toml`
   went from 4.83 / 4.51x to 5.23 / 5.28x (`benchmarks/sitl.py --runs 1 --px4-runs 0 --realistic-runs 3`, the
-  commit before and this one alternated in one run); on the final code (with 15 and 16) 4.93, 5.32 and 5.04x in three runs, against 4.87 and 4.70x for the code before this step alternated with the first two.
+  commit before and this one alternated in one run); on the final code (with 15 and 16) 4.93, 5.32 and 5.04x in three runs, against 4.87 and 4.70x for the code before this step alternated with the first two. A week later
+  the machine ran about 1.7x slower (the same commit's realistic campaign: 118 s against 71 s): 3.04x on the code of
+  17-18 against 3.12x for the code before them, alternated in one run (paper profile 3.97 and 3.88x): below 5x that
+  day, and no slower than before.
 
 Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
 the steps were made; probes on the same campaign file): the precision case docks 1/10 before both, 3/10 with the
@@ -609,8 +612,8 @@ Hold lets the flying target be blown off its path: in the circling case, seed 3,
 1.1 m outside its circle and one of its rotors touched the obstacle (the one collision of the realistic campaign; the
 target's own, with the chaser 0.6 m above it, following). Its mechanism: the Hold's slow velocity integrator
 (MPC_XY_VEL_I_ACC 0.4) had wound up against 5-6 m/s of wind along +x; when the gust turned to -y within 3 s it drove
-the target along -x at 1 m/s, 0.5-1.2 m past its setpoint, into the obstacle. It is left as measured: the target's own
-companion does not yet keep a margin from the map's obstacles. Every number in items 4-12 below was measured on the
+the target along -x at 1 m/s, 0.5-1.2 m past its setpoint, into the obstacle. The target's companion now keeps its path
+setpoints out of a shell around each mapped obstacle (17 below). Every number in items 4-12 below was measured on the
 emulated vehicle before these steps; the ablation table above is the current profile.
 
 4. **Chaser disturbance process noise 5.0 instead of Table I's 0.5** (`estimator.chaser_process_cov`, realistic
@@ -618,8 +621,8 @@ emulated vehicle before these steps; the ablation table above is the current pro
    faster than the paper's random walk; with Table I's value the filter's w lags each gust and the chaser is
    pushed off the docking axis in the last decimetres (off: 10/10, 15.46 / 94.91 deg and 10/10, 8.39 / 38.63 deg).
    20 was noisier and docked 9/10 in both cases (a probe, not in the campaign).
-5. **The final glide levels off inside the capture sphere** (`planner.capture_hold_fraction` = 0.45: at 0.45
-   eps_p, 9.5 cm, above the docking point instead of at it; a chaser below that height gets a reference that
+5. **The final glide levels off inside the capture sphere** (`planner.capture_hold_fraction`, 0.45 when this
+   item was measured: at 0.45 eps_p, 9.5 cm, above the docking point instead of at it; 0.55 since 18; a chaser below that height gets a reference that
    climbs back the same way). The latch closes there once the relative velocity is under eps_v. Gliding onto the
    docking point puts the chaser where a few centimetres of position error it cannot see subtend tens of degrees:
    the two vehicles' own sensor biases (3 cm each, `[sitl.sensors]`; the companion's relative position is off by
@@ -742,13 +745,36 @@ emulated vehicle before these steps; the ablation table above is the current pro
    seed 1), and that alone moved the moderate
    counts over seeds 1-20 from 2 to 8 of 100 over 2 deg before 15 (which trials cross is that sensitive to a first
    replan: their gusts decide). "A held capture on real PX4" was rerun with it: static 10/10 at 0.00 deg as
-   before; constant velocity 9/10 (10/10 before): in seed 9 the chaser followed the target 0.21-0.40 m above the
+   before; constant velocity 9/10 in the first run (10/10 before; the table above, a second run on this page's code,
+   reads 10/10, 0.00 deg): in seed 9 the chaser followed the target 0.21-0.40 m above the
    docking point for 50 s, never inside the 0.21 m capture sphere, until the target's path reached the geofence. The
    two EKF2 heights drifted apart: from 22 s on the chaser's estimate read 0.02-0.15 m low and the target's 0.10-0.14 m
    high (the plan records against truth), so the companion planned on a relative height of 0.10-0.14 m where the true
    one was 0.21-0.39 m. This profile has no docking camera to see it (the realistic one has); it is PX4's estimate, not
-   the thrust model. "Real PX4 in the loop" (issue 11) was measured before this fix and not rerun (25 minutes of PX4
-   trials).
+   the thrust model. "Real PX4 in the loop" (issue 11) was rerun with it (and with 17-18, which its profile does not
+   use) on this page's code.
+17. **The flying target's companion keeps out of the map's obstacles** (`mission.target_keepout`,
+   `offboard/app/target_keepout.py`; on in `configs/realistic.toml`, off in `paper.toml`; the target's behaviour,
+   not the chaser's). Inside a shell of obstacle radius + rotor tips + `target_keepout_margin_m` (0.6 m) around
+   each obstacle the target's path setpoint loses its velocity toward the obstacle, gains one away (5 m/s per m of
+   depth) and its position setpoint stays outside the shell, as PX4's collision prevention (CP_DIST) limits a
+   position-mode setpoint near an obstacle it senses. The nominal paths stay outside the shells; only a target
+   blown off its path is touched. The circling flying target of seed 3 (above) came within 0.62 m of the obstacle's
+   centre and touched it (a rotor: contact at 0.64 m); with a 0.35 m margin 0.67 m, with 0.6 m 0.89 m (severe:
+   0.59 -> 0.81 m) and no contact; over seeds 1-20 of the flying targets (moderate constant velocity and circling,
+   severe circling; a probe) the keep-out changed only seed 3. In a lockstep test a target flown straight at the
+   obstacle hits it without the keep-out and stops 0.24 m inside the shell with it (tests/test_target_keepout.py).
+   Ablation rows "no target keep-out": the campaign without it.
+18. **The capture hold 2 cm higher** (`planner.capture_hold_fraction` 0.55 instead of 0.45, 11.6 cm above the
+   docking point). The remaining crossings of 15 were all in the last 0.1 s before the latch: inside the capture
+   sphere the latch waits for the relative speed to fall under eps_v, and there a target bobbing up in the wash
+   (0.38 m/s at flying circling seed 18) rose into a chaser 5 cm off its axis, where at 7.5 cm of height 5 cm is
+   34 deg. Seeds 1-20 of the five moderate cases (100 trials): 0.45, 0.55, 0.65 and 0.75 left 4, 1, 1 and 0 trials
+   over 2 deg, at a mean dock time 0.1, 0.8 and 1.1 s longer than 0.45's for the three higher ones; the precision
+   case (eps_p 0.05, where the hold is 2.25-3.75 cm) docked 20, 20, 19 and 18 of 20. 0.55 is kept. The reason 0.6 was
+   refused before (an adverse sensor bias left outside the sphere: timeouts) predates the docking camera (10).
+   Probes on the emulated flight controller; the campaign rows above, PX4's included, are with it. Ablation rows
+   "capture hold 0.45": the campaign before it.
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
@@ -782,34 +808,43 @@ instead of 20 s: 5/10. Planning with a cone 5 or 10 deg narrower than the dockin
 probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, but on the two flying moving targets
 8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
 
-Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, with 13-16):
+Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, with 13-18):
 moderate turbulence with the wash on, static 10/10, 0.00 / 0.00 deg (before the switches 9/10, 25.75 / 79.16),
 constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 /
 0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target (its companion
-commands them to its own flight controller) 10/10, 0.00 / 0.00 deg both, the circling one with the target's own
-collision (above: four contacts of its rotor with the obstacle, seed 3); severe with the wash on 10/10, 1.63 /
-16.32 deg; light 10/10, 0.00 / 0.00; precision (eps 0.05) 10/10, no collision, 7.56 s mean dock time (20/20 over
-seeds 1-20, a probe). With the wash off: light and moderate 10/10 at 0.00 deg, severe 10/10, 0.00 / 0.00. The
-moderate goal (>= 95 % docked, no collision, <= 2 deg) is met on docking and on the cone for these seeds (50/50,
-no trial over 2 deg) and missed on collisions: the flying circling target hits the obstacle in one trial, on its
-own. Over seeds 1-20 (probes) 4 of the 100 moderate trials cross the cone by more than 2 deg, each in the last
-0.1 s before the latch, 5-16 cm above the docking point with the target bobbing in the wash (15); the profile
-before this page's 14-16 crossed in 4 of 100 as well, three of them its planner's own sideways step (14); with
-Table I's lateral weight 23 of 100, and 14 of 100 on the emulated vehicle before it was measured against PX4
-(seeds 11, 13, 14 and 17 recur across cases: their gusts). A looser relative-velocity noise in the relative track
-(0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better (probes),
-and the glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above; PX4's
-precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of 50
-over 2 deg and the precision case 5/10. The precision goal is met on both flight controllers: 10/10 here and
-10/10 on real PX4 with the camera (0 collisions, 10.90 s mean dock time) (table "Realistic world on real PX4: the precision case", seeds 1-10).
+commands them to its own flight controller) 10/10, 0.13 / 1.29 deg (constant velocity) and 10/10, 0.00 / 0.00 deg
+(circling), no collision: the target's own collision of seed 3 is gone with its keep-out (17; without it, ablation
+row "no target keep-out", 5 contacts again). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is met on
+the emulated flight controller for these seeds: 50/50 docked, no collision, no trial over 2 deg. Light with the wash
+on: static, flying constant velocity and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static
+10/10, 0.00 / 0.00; flying constant velocity 10/10, 2.14 / 19.38 deg and flying circling 10/10, 1.23 / 12.25 deg (one
+trial of ten over 2 deg in each). With the wash off: light, moderate and severe 10/10 at 0.00 deg. Precision (eps
+0.05) 10/10, no collision, 7.98 s mean dock time, its cone 4.42 / 15.76 deg (the goal there is docking; at eps_p
+0.05 the hold is 2.75 cm above the docking point). Over seeds 1-20 (probes) 1 of the 100 moderate trials crosses the
+cone by more than 2 deg (static seed 14, 3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the
+last 0.1 s before the latch with the target bobbing in the wash (18); before this page's 14-16 4 of 100 as well,
+three of them its planner's own sideways step (14); with Table I's lateral weight 23 of 100, and 14 of 100 on the
+emulated vehicle before it was measured against PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts). A
+looser relative-velocity noise in the relative track (0.06 m/s) or a chaser filter that trusts the smoother
+telemetry more (0.01 m, 0.01 m/s) was no better (probes), and the glide floor at the height where the lateral
+offset is 20 deg off the axis (tried before, above; PX4's precision landing likewise descends only inside
+PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of 50 over 2 deg and the precision case 5/10.
+The precision goal is met on both flight controllers: 10/10 here and
+10/10 on real PX4 with the camera (0 collisions, 10.59 s mean dock time) (table "Realistic world on real PX4: the
+precision case", seeds 1-10).
 Real PX4 in the moderate world (table "Realistic world on real PX4", seeds 1-10, both vehicles, with the docking
 camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; this
-page's code): static 10/10, 0.00 / 0.00 deg, the flying constant-velocity target 10/10, 1.26 / 12.55 deg, the flying
-circling target 10/10, 0.17 / 1.71 deg, 0 collisions: 30/30 docked and 1 of 30 over 2 deg (constant velocity seed
-4, 12.6 deg at the latch, 6 cm above the docking point), against 6 of 30 before 13-16. The PX4 moderate goal is missed
-by that one trial. Without the camera: PX4 10/10, 3.84 / 21.35 deg (3 of 10 over 2 deg), the emulated flight
-controller 10/10, 1.62 / 11.28 deg (3 of 10). PX4 trials are not bit-reproducible (several processes): earlier runs on earlier code
-read 1, 2 and 3, 1, 2 and 2, and 2, 2 and 5 of 10 over 2 deg (static, flying constant velocity, flying circling).
+page's code, 13-18): static 10/10, 0.12 / 1.19 deg, the flying constant-velocity target 10/10, 0.26 / 2.56 deg, the
+flying circling target 10/10, 0.56 / 5.56 deg, 0 collisions: 30/30 docked and 2 of 30 over 2 deg, against 1 of 30
+on the code before 17-18 and 6 of 30 before 13-16. The PX4 moderate goal is missed by those two trials. Both are the
+target on PX4's Hold bobbing up in the wash in the last half second: constant velocity seed 4 (the same seed as the
+one crossing before, then 12.6 deg) rose at 0.36 m/s into a chaser 5.4 cm off its axis and the latch closed at
+8.4 cm of height, 2.6 deg outside the cone; circling seed 9 lurched 0.28 m/s sideways at 15 cm of height (5.6 deg,
+then back inside; captured 0.6 s later). Without the camera: PX4 9/10, 4.84 / 25.22 deg (3 of 10 over 2 deg, one
+timeout; the 2 collisions are the target's body on the ground 1.2 s after the capture of seed 10, the latched pair
+sinking from 0.7 m), the emulated flight controller 9/10, 1.96 / 11.30 deg (2 of 10, one timeout). PX4 trials are
+not bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and
+0, 1 and 0 of 10 over 2 deg (static, flying constant velocity, flying circling).
 PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
@@ -845,8 +880,10 @@ def render(results: dict[str, CampaignResults], bench: dict | None, figures: lis
         *COMMANDS,
         "```",
         "",
-        "or all of it at once: `.venv/bin/dock-results --run` (about 6 minutes on 2 cores, plus about 25 minutes for "
-        "the PX4 campaign, whose trials run one at a time on real PX4 SITL processes; skipped without a PX4 build).",
+        "or all of it at once: `.venv/bin/dock-results --run` (about 22 minutes on 2 cores for the emulated "
+        "campaigns, plus about an hour for the four PX4 campaigns, whose trials run one at a time on real PX4 SITL "
+        "processes; skipped without a PX4 build; measured this session, on a machine that ran the same campaigns 1.7x "
+        "faster the week before).",
         "Output folders (`runs/`) are git-ignored; only this file and the figures under `docs/img/` are committed.",
         "",
         "## Goals",
