@@ -757,12 +757,16 @@ emulated vehicle before these steps; the ablation table above is the current pro
    `offboard/app/target_keepout.py`; on in `configs/realistic.toml`, off in `paper.toml`; the target's behaviour,
    not the chaser's). Inside a shell of obstacle radius + rotor tips + `target_keepout_margin_m` (0.6 m) around
    each obstacle the target's path setpoint loses its velocity toward the obstacle, gains one away (5 m/s per m of
-   depth) and its position setpoint stays outside the shell, as PX4's collision prevention (CP_DIST) limits a
-   position-mode setpoint near an obstacle it senses. The nominal paths stay outside the shells; only a target
+   depth) and its position setpoint stays outside the shell; PX4's collision prevention (CP_DIST, position mode,
+   for an obstacle a range sensor sees) likewise touches only the velocity toward the obstacle (scaling it down as
+   the vehicle nears the limit) and repels a vehicle pushed inside it. The nominal paths stay outside the shells; only a target
    blown off its path is touched. The circling flying target of seed 3 (above) came within 0.62 m of the obstacle's
    centre and touched it (a rotor: contact at 0.64 m); with a 0.35 m margin 0.67 m, with 0.6 m 0.89 m (severe:
-   0.59 -> 0.81 m) and no contact; over seeds 1-20 of the flying targets (moderate constant velocity and circling,
-   severe circling; a probe) the keep-out changed only seed 3. In a lockstep test a target flown straight at the
+   0.59 -> 0.81 m) and no contact. Over seeds 1-20 of the flying targets (moderate constant velocity and circling,
+   severe circling; a probe with the 0.35 m margin) the keep-out changed only seed 3; with 0.6 m it also acts in
+   circling seed 2 (dock time 8.92 s against 9.84 s without it at moderate, 10.32 against 10.05 s at severe; the
+   campaign rows against the ablation rows). On real PX4 it never acted in the 30 flying-target trials of
+   "Realistic world on real PX4" (no keep-out line in any target log). In a lockstep test a target flown straight at the
    obstacle hits it without the keep-out and stops 0.24 m inside the shell with it (tests/test_target_keepout.py).
    Ablation rows "no target keep-out": the campaign without it.
 18. **The capture hold 2 cm higher** (`planner.capture_hold_fraction` 0.55 instead of 0.45, 11.6 cm above the

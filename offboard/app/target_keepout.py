@@ -4,12 +4,15 @@ A flying target follows its path through its own position controller (PX4's, or 
 In a gust that turns, that controller's velocity integrator, wound up against the old wind, carries the vehicle
 0.5-1 m off its path for a second or two (configs/campaigns/realistic.toml, circling flying target, seed 3: a rotor
 on the obstacle with the nominal path 0.8 m clear of it). A companion that knows the map does what PX4's collision
-prevention (CP_DIST) does for a range sensor in position mode: inside a shell around each obstacle it removes the
-setpoint's velocity toward the obstacle, adds one away from it in proportion to the depth inside the shell, and
-keeps the position setpoint outside. Outside every shell the setpoint is the path's, unchanged.
+prevention (CP_DIST, position mode, for an obstacle a range sensor sees) does in kind: only the velocity toward the
+obstacle is touched, and a vehicle pushed inside the limit is repelled. Here, inside a shell around each obstacle,
+the setpoint's whole velocity toward the obstacle goes (PX4 scales it down linearly as the vehicle nears its
+limit), a velocity away is added in proportion to the depth inside the shell, and the position setpoint is kept
+outside. Outside every shell the setpoint is the path's, unchanged.
 
 The shell's radius is the obstacle's radius + the vehicle's hull extent (rotor tips, ``dockconfig.hull``) +
-``mission.target_keepout_margin_m`` (with ``mission.target_keepout`` on); the push is ``mission.target_keepout_gain_per_s`` x depth (m/s).
+``mission.target_keepout_margin_m`` (with ``mission.target_keepout`` on); the push is
+``mission.target_keepout_gain_per_s`` x depth (m/s).
 """
 
 from __future__ import annotations
