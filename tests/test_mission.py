@@ -81,3 +81,29 @@ def test_takeover_is_refused_outside_the_geofence():
     m.update(inputs(0.0))
     assert m.update(inputs(0.1, inside_geofence=False)) is MissionPhase.WAIT_TARGET
     assert m.update(inputs(0.2)) is MissionPhase.STANDOFF
+
+
+def test_a_release_ends_the_mission_from_any_flying_phase_and_a_capture_after_it_changes_nothing():
+    for reach in ("standoff", "approach", "abort"):
+        m = Mission(MissionSettings(standoff_dwell_s=0.1))
+        m.update(inputs(0.0))
+        m.update(inputs(0.1))
+        if reach == "approach":
+            m.update(inputs(0.2, standoff_reached=True))
+            m.update(inputs(0.35, standoff_reached=True))
+        elif reach == "abort":
+            m.update(inputs(0.2, target_fresh=False))
+        assert m.phase.value == reach
+        assert m.update(inputs(1.0, released=True)) is MissionPhase.RELEASED
+        # final: the target, the link, a capture report (whoever flies it now may dock by hand) change nothing
+        assert m.update(inputs(1.1, released=False)) is MissionPhase.RELEASED
+        assert m.update(inputs(1.2, captured=True)) is MissionPhase.RELEASED
+        assert m.update(inputs(1.3, link_connected=False)) is MissionPhase.RELEASED
+        m.restart(2.0, "vehicle clock reset")   # only a reboot of the autopilot starts it again
+        assert m.phase is MissionPhase.CONNECT
+
+
+def test_a_release_before_the_mission_flies_is_not_a_phase_change():
+    m = Mission()
+    assert m.update(inputs(0.0, link_connected=False, released=True)) is MissionPhase.CONNECT
+    assert m.update(inputs(0.1, target_fresh=False, released=True)) is MissionPhase.WAIT_TARGET

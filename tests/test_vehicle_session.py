@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from offboard.link.session import VehicleSession
@@ -83,3 +84,74 @@ def test_offboard_rate_limited_in_vehicle_time_and_hold_once_until_a_reboot(link
     run(session, autopilot, lambda items: any(isinstance(i, VehicleRestart) for i in items))
     assert session.request_hold(), "a rebooted autopilot has forgotten the Hold request"
     assert session.request_offboard(0.1, period_s=0.5), "and the OFFBOARD rate limit is on the new clock"
+
+
+# ---- who flies the vehicle ------------------------------------------------------------------------------------
+def _fly_offboard(session: VehicleSession, ap: MiniAutopilot) -> None:
+    """Stream a setpoint, ask for OFFBOARD, and step until a heartbeat after the request shows it."""
+    run(session, ap, lambda _: session.link.status is not None)
+    session.link.send_attitude_target(np.array([1.0, 0.0, 0.0, 0.0]), 0.5, 1000)
+    run(session, ap, lambda _: ap.last_setpoint_wall > 0, heartbeat=False)
+    assert session.request_offboard(10.0, period_s=0.5)
+    run(session, ap, lambda _: session.link.status.offboard and session._flew_offboard)
+
+
+def test_a_mode_change_nobody_asked_for_releases_the_vehicle_and_offboard_is_never_asked_again(link, autopilot):
+    from test_vehicle_link import POSCTL
+    session = VehicleSession(link, STREAMS)
+    _fly_offboard(session, autopilot)
+    assert session.released is None
+    autopilot.custom_mode = POSCTL          # the pilot flips the mode switch
+    run(session, autopilot, lambda _: session.released is not None)
+    assert "POSCTL" in session.released
+    requests = autopilot.mode_requests
+    for k in range(5):                      # a companion that asked again would take the vehicle back
+        assert not session.request_offboard(11.0 + k, period_s=0.5)
+    run(session, autopilot, lambda _: False if time.sleep(0.3) else True)
+    assert autopilot.mode_requests == requests and autopilot.custom_mode == POSCTL
+
+
+def test_our_own_hold_request_is_not_a_release(link, autopilot):
+    session = VehicleSession(link, STREAMS)
+    _fly_offboard(session, autopilot)
+    assert session.request_hold()
+    run(session, autopilot, lambda _: session.link.status.hold)
+    run(session, autopilot, lambda _: False if time.sleep(0.2) else True)
+    assert session.released is None
+
+
+def test_a_mode_change_during_a_link_loss_is_the_failsafe_not_a_release(link, autopilot):
+    from test_vehicle_link import HOLD
+    session = VehicleSession(link, STREAMS)
+    _fly_offboard(session, autopilot)
+    run(session, autopilot, lambda _: not link.connected, heartbeat=False)   # 0.6 s of silence
+    autopilot.custom_mode = HOLD            # what PX4's offboard-loss failsafe does meanwhile
+    run(session, autopilot, lambda _: link.connected and link.status.hold)
+    assert session.released is None
+    assert session.request_offboard(20.0, period_s=0.5), "the mission re-enters from the failsafe"
+
+
+def test_a_preflight_offboard_the_session_did_not_ask_for_is_not_ours_to_lose(link, autopilot):
+    from test_vehicle_link import HOLD
+    session = VehicleSession(link, STREAMS)
+    run(session, autopilot, lambda _: link.status is not None)
+    link.send_attitude_target(np.array([1.0, 0.0, 0.0, 0.0]), 0.5, 1000)
+    run(session, autopilot, lambda _: autopilot.last_setpoint_wall > 0, heartbeat=False)
+    link.set_offboard()                     # the preflight's own request, on the link (not the session)
+    run(session, autopilot, lambda _: link.status.offboard)
+    link.set_hold()                         # and its handover to Hold
+    autopilot.custom_mode = HOLD
+    run(session, autopilot, lambda _: link.status.hold)
+    assert session.released is None
+
+
+def test_a_reboot_forgets_the_release(link, autopilot):
+    from test_vehicle_link import POSCTL
+    session = VehicleSession(link, STREAMS)
+    _fly_offboard(session, autopilot)
+    autopilot.mav.send(autopilot.mav.local_position_ned_encode(5000, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0))
+    autopilot.custom_mode = POSCTL
+    run(session, autopilot, lambda _: session.released is not None)
+    autopilot.mav.send(autopilot.mav.local_position_ned_encode(100, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0))
+    run(session, autopilot, lambda items: any(isinstance(i, VehicleRestart) for i in items))
+    assert session.released is None and session.request_offboard(0.1, period_s=0.5)

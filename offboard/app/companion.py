@@ -135,6 +135,7 @@ class ChaserCompanion:
         self.relative = RelativeTrack(cfg.estimator.relative) if cfg.estimator.relative.enabled else None
         self._offset_cache: tuple | None = None
         self._captured = False
+        self._released_logged = False
         self.vehicle_time_s: float | None = None
         # From the ground to the start pose on a real PX4; skipped (no frame sent) on a vehicle already airborne.
         self.preflight = preflight or Preflight(link, PreflightSettings.for_vehicle(cfg, "chaser"),
@@ -221,6 +222,7 @@ class ChaserCompanion:
         self._last_plan_t = -math.inf
         self._last_position_t = None  # the next sample starts the estimate again
         self._captured = False
+        self._released_logged = False
         self.thrust_lag.reset()
         self._reset_relative()
         self.preflight.reset()
@@ -266,6 +268,9 @@ class ChaserCompanion:
             return
         if phase is MissionPhase.HANDOVER:
             self._hand_over()
+            return
+        if phase is MissionPhase.RELEASED:
+            self._on_released()
             return
         if not phase.flying_plan:
             return
@@ -355,6 +360,7 @@ class ChaserCompanion:
             standoff_reached=standoff,
             captured=self._captured,
             inside_geofence=self._inside_geofence(),
+            released=self.session.released is not None,
         )
 
     def _inside_geofence(self) -> bool:
@@ -478,6 +484,14 @@ class ChaserCompanion:
             log.error("chaser left the geofence at %s: handing over to the autopilot (Hold)",
                       self.chaser_filter.position)
             self.run_log.write("event", t=self.vehicle_time_s, text="handover: outside the geofence")
+
+    def _on_released(self) -> None:
+        # Someone else flies it now: no setpoint, no mode request (the session refuses OFFBOARD from here on).
+        if not self._released_logged:
+            self._released_logged = True
+            log.error("released: %s; the mission ends here", self.session.released)
+            self.run_log.write("event", t=self.vehicle_time_s, text=f"released: {self.session.released}")
+        self.plan = None
 
     def _on_captured(self) -> None:
         # Latched: hand the pair to the vehicle's own position hold.

@@ -1,5 +1,6 @@
 """Mission phases of the chaser (DESIGN.md): connect -> wait for target -> standoff -> approach -> captured,
-with abort -> standoff hold -> resume.
+with abort -> standoff hold -> resume; handover (outside the geofence) and released (someone else took the
+vehicle out of OFFBOARD) end it.
 
 Pure logic over typed inputs and the vehicle clock, so every transition is unit-testable without sockets.
 The companion loop feeds it one `MissionInputs` per cycle and acts on the `MissionPhase` it returns.
@@ -22,6 +23,7 @@ class MissionPhase(enum.Enum):
     CAPTURED = "captured"
     ABORT = "abort"  # retreat to / keep the standoff hold until the target is back
     HANDOVER = "handover"  # left the geofence: control handed back to the autopilot's Hold; final
+    RELEASED = "released"  # the vehicle left OFFBOARD without our request (pilot, ground station, failsafe): final
 
     @property
     def flying_plan(self) -> bool:
@@ -38,6 +40,7 @@ class MissionInputs:
     standoff_reached: bool  # close to the standoff point and slow (from the estimate)
     captured: bool  # the vehicle reported capture (latch)
     inside_geofence: bool = True  # the chaser estimate is inside the configured box
+    released: bool = False  # the vehicle left the OFFBOARD we flew it in, not on our request (VehicleSession)
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,11 @@ class Mission:
 
     def update(self, m: MissionInputs) -> MissionPhase:
         now = m.vehicle_time_s
+        if self.phase is MissionPhase.RELEASED:
+            return self.phase   # whoever took the vehicle flies it, a capture included: nothing more from us
+        if m.released and self.phase.flying_plan:
+            self._enter(MissionPhase.RELEASED, now, "the vehicle left OFFBOARD without our request")
+            return self.phase
         if m.captured and self.phase is not MissionPhase.CAPTURED:
             self._enter(MissionPhase.CAPTURED, now, "capture latched")
             return self.phase

@@ -125,7 +125,7 @@ class TargetCompanion:
             self.preflight.update(newest)
         elif (self.motion is not None and (self.preflight.flew or self.fly_when_found_airborne)
               and newest is not None):
-            self.motion.step(newest, self.preflight)
+            self.motion.step(newest, self.preflight, self.session)
 
 
 def run_target(

@@ -20,6 +20,7 @@ import numpy as np
 from offboard.app.preflight import Preflight
 from offboard.app.target_keepout import KeepOutShells
 from offboard.config import OffboardConfig
+from offboard.link.session import VehicleSession
 from offboard.link.telemetry import LocalPosition
 from offboard.link.vehicle_link import VehicleLink
 
@@ -67,7 +68,7 @@ class TargetMotionCommander:
         self.keepout = keepout
         self.keepout_samples = 0
         self.start_time_s: float | None = None
-        self._last_request_t = -math.inf
+        self._released_logged = False
 
     @classmethod
     def for_config(cls, cfg: OffboardConfig, link: VehicleLink, ready: Callable[[], bool]) -> "TargetMotionCommander":
@@ -77,9 +78,16 @@ class TargetMotionCommander:
                           float(sc.target_circle_speed_mps))
         return cls(link, path, math.radians(sc.yaw_deg), ready, keepout=KeepOutShells.for_target(cfg))
 
-    def step(self, sample: LocalPosition, preflight: Preflight) -> None:
-        """One command on the newest sample (world frame); the local setpoint is the world one minus the origin."""
+    def step(self, sample: LocalPosition, preflight: Preflight, session: VehicleSession) -> None:
+        """One command on the newest sample (world frame); the local setpoint is the world one minus the origin.
+        OFFBOARD is asked for through the vehicle's session, which stops asking once someone else took the vehicle
+        out of it (``VehicleSession.released``); from then on the path is not commanded at all."""
         t = sample.time_boot_s
+        if session.released is not None:
+            if not self._released_logged:
+                self._released_logged = True
+                log.error("target released: %s; its path is not commanded any more", session.released)
+            return
         if self.start_time_s is None:
             try:
                 ready = bool(self.ready())
@@ -103,7 +111,4 @@ class TargetMotionCommander:
         except ValueError as exc:
             log.error("target setpoint refused: %s", exc)
             return
-        status = self.link.status
-        if status is not None and not status.offboard and t - self._last_request_t >= self.command_period_s:
-            self._last_request_t = t
-            self.link.set_offboard()
+        session.request_offboard(t, self.command_period_s, arm=False)

@@ -7,6 +7,13 @@ may have forgotten them: after a link loss (nothing from it for the link timeout
 It also carries the mode requests (OFFBOARD, rate-limited in vehicle time; Hold, once) so that a reboot forgets
 them too.
 
+Who flies the vehicle: once a heartbeat has shown the OFFBOARD we asked for, a later heartbeat in another mode that
+we did not ask for (a pilot's switch, a ground station's command, PX4's offboard-loss failsafe with our link
+still up) releases the vehicle: ``released`` says why, and OFFBOARD is never asked for again until the autopilot
+restarts. A companion that asked again would take the vehicle back from whoever just took it (PX4 grants OFFBOARD
+to any client whose setpoints stream). A mode change during a link loss is not a release: nothing was heard, and
+the failsafe that PX4 flies then is the one the mission re-enters from when the link is back.
+
 Time and place (DESIGN.md): the session feeds the vehicle's ``TimeBase`` (SYSTEM_TIME, TIMESYNC at 1 Hz) and
 ``VehiclePlace`` (GPS_GLOBAL_ORIGIN, asked for until it comes and after a reboot), and hands on every position
 already converted into the mission frame; positions before the autopilot has told its origin are withheld
@@ -60,6 +67,8 @@ class VehicleSession:
         self._last_offboard_request_t = -math.inf
         self._offboard_request_wall: float | None = None   # the link's clock when OFFBOARD was last asked for
         self._hold_requested = False
+        self._flew_offboard = False   # a heartbeat after our OFFBOARD request showed OFFBOARD (since the link came up)
+        self.released: str | None = None   # why the vehicle is no longer ours to fly (None: it is)
         self.stream_requests = 0  # times the streams were (re-)requested
         self.restarts_seen = 0  # autopilot reboots noticed (its clock went backwards)
 
@@ -102,7 +111,12 @@ class VehicleSession:
                 self.place.on_origin(GeoPoint(item.lat_deg, item.lon_deg, item.alt_m))
             elif isinstance(item, LinkEvent) and not item.connected:
                 self._streams_requested = False  # a restarted autopilot starts with its default stream rates
+                # what the vehicle did while we heard nothing is its failsafe, not a release; the last heartbeat
+                # (OFFBOARD, perhaps) is stale until a new one comes
+                self._flew_offboard = False
+                self._offboard_request_wall = None
             items.append(item)
+        self._watch_mode()
         if self.link.connected and not self._streams_requested:
             self.link.request_rates(self.streams_hz)
             self._streams_requested = True
@@ -137,6 +151,9 @@ class VehicleSession:
 
     def _on_restart(self) -> None:
         self.restarts_seen += 1
+        self._flew_offboard = False
+        self._offboard_request_wall = None
+        self.released = None      # a rebooted autopilot: the mission starts again from CONNECT
         self._streams_requested = False
         self._last_offboard_request_t = -math.inf
         self._hold_requested = False
@@ -146,6 +163,19 @@ class VehicleSession:
         self._last_origin_request = -math.inf
 
     # ---- modes ----------------------------------------------------------------------------------------------
+    def _watch_mode(self) -> None:
+        status = self.link.status
+        if status is None or self.released is not None:
+            return
+        asked = self._offboard_request_wall
+        if status.offboard:
+            if asked is not None and status.last_heartbeat_wall >= asked:
+                self._flew_offboard = True
+        elif self._flew_offboard and not self._hold_requested:
+            self.released = (f"the vehicle left OFFBOARD for {status.mode_name} without our request "
+                             "(a pilot, a ground station or a failsafe): not asking for OFFBOARD again")
+            log.warning("%s", self.released)
+
     @property
     def offboard(self) -> bool:
         """The autopilot's last heartbeat reported OFFBOARD."""
@@ -167,14 +197,16 @@ class VehicleSession:
         return (ack is not None and ack.accepted and asked is not None and not self._hold_requested
                 and ack.wall_time >= asked and ack.wall_time > status.last_heartbeat_wall)
 
-    def request_offboard(self, t: float, period_s: float) -> bool:
-        """Ask for OFFBOARD (arming first if disarmed) unless the autopilot is already in it or was asked less than
-        ``period_s`` of vehicle time ago; True if asked. PX4 accepts OFFBOARD only while setpoints stream: the
-        caller sends some first."""
+    def request_offboard(self, t: float, period_s: float, arm: bool = True) -> bool:
+        """Ask for OFFBOARD (arming first if disarmed) unless the autopilot is already in it, was asked less than
+        ``period_s`` of vehicle time ago, or the vehicle was released (see the module docstring); True if asked.
+        PX4 accepts OFFBOARD only while setpoints stream: the caller sends some first. ``arm=False``: a disarmed
+        vehicle is asked for the mode only (the target's path commander: a landed target is not to take off)."""
         status = self.link.status
-        if status is None or status.offboard or t - self._last_offboard_request_t < period_s:
+        if (status is None or status.offboard or self.released is not None
+                or t - self._last_offboard_request_t < period_s):
             return False
-        if not status.armed:
+        if arm and not status.armed:
             self.link.arm()
         # the first request since the last heartbeat: an ack after it is the switch (a repeat while the heartbeat
         # still shows the old mode must not void an ack already received)
