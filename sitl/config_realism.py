@@ -84,6 +84,11 @@ class SensorsConfig(Strict):
     position: BiasConfig = Field(default_factory=BiasConfig)   # m
     velocity: BiasConfig = Field(default_factory=BiasConfig)   # m/s
     attitude: AttitudeErrorConfig = Field(default_factory=AttitudeErrorConfig)
+    # The emulated flight controller flies on the estimate it reports, as PX4 flies on EKF2's: its position loops
+    # (Hold, Land, OFFBOARD position) see the position and velocity with their bias and filter error, its attitude
+    # loop the attitude with its bias (not the per-message white noise, nor the latency: the controller reads the
+    # estimator's current output). Off: the loops fly on truth, and only the telemetry carries the errors.
+    flight_controller_on_estimate: bool = False
 
 
 class DockingCameraConfig(Strict):

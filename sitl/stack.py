@@ -145,6 +145,9 @@ class SitlStack:
                 ]
                 self.endpoints[name] = VehicleEndpoint(identity, settings, fc, world, mav_links,
                                                        noise_seed=(int(seed), 0x5117, index))
+                errors = self.endpoints[name].telemetry.errors
+                if cfg.sitl.sensors.flight_controller_on_estimate and errors is not None:
+                    fc.fly_on_estimate(errors)   # the estimate it reports is the one it flies on
                 world.record_mode(name, fc.mode.label)
         except BaseException:
             close_flight_controllers(self.controllers)   # no PX4 may outlive a stack that failed to build

@@ -154,3 +154,66 @@ def test_filter_error_reaches_local_position_ned():
         x = np.array([m.x for _, m in msgs])
         assert 0.008 < x.std() < 0.04                                # the filter error, std 0.02
         assert np.diff(x).std() < 0.4 * x.std()                      # correlated, not white
+
+
+def _held_rigid_target(fly_on_estimate: bool, seconds: float = 6.0):
+    """A rigid target in still air with a constant position bias (std 0.3 m, held over the run), told to hold
+    0.5 m east of its start: (hold point, true position, reported position, bias) at the end (world ENU)."""
+    over = {"wind": {"sigma": 0.0}, "vehicles": {"target": {"dynamics": "rigid"}},
+            "sitl": {"position_noise_std": 0.0, "velocity_noise_std": 0.0,
+                     "sensors": {"flight_controller_on_estimate": fly_on_estimate,
+                                 "position": {"bias_std": 0.3, "bias_tau_s": 1.0e6}}}}
+    cfg = load_sitl_config(PAPER, over)
+    hold = np.array(cfg.scenario.target_start) + [0.5, 0.0, 0.0]
+    with LockstepSitl(cfg, 4) as sim:
+        sim.stack.controllers["target"].hold(hold, sim.time_s)    # as a reposition command would
+        msgs = _messages(sim, "target", seconds, "LOCAL_POSITION_NED")
+        origin = np.array(cfg.vehicles.target.origin_offset_m)
+        m = msgs[-1][1]
+        reported = np.array([m.y, m.x, -m.z]) + origin            # NED -> ENU, in the mission frame
+        truth = sim.stack.world.truth("target").position
+        bias = sim.stack.endpoints["target"].telemetry.errors.position.value.copy()
+    assert np.linalg.norm(bias) > 0.1                              # the drawn bias is large enough to tell
+    return hold, truth, reported, bias
+
+
+def test_on_truth_a_hold_flies_to_the_point_and_only_its_report_is_off_by_the_bias():
+    hold, truth, reported, bias = _held_rigid_target(False)
+    np.testing.assert_allclose(truth, hold, atol=0.02)
+    np.testing.assert_allclose(reported, hold + bias, atol=0.02)
+
+
+def test_on_its_estimate_a_hold_flies_the_bias_and_its_report_reads_the_point():
+    # PX4 holds where EKF2 says the point is: the vehicle is off by the estimate's error, its report on the point
+    hold, truth, reported, bias = _held_rigid_target(True)
+    np.testing.assert_allclose(truth, hold - bias, atol=0.02)
+    np.testing.assert_allclose(reported, hold, atol=0.02)
+
+
+def test_on_its_estimate_a_level_attitude_command_flies_the_attitude_bias():
+    level_east = [math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]   # NED yaw 90 deg: the scenario's
+    tilts = {}
+    for on in (False, True):
+        over = {"wind": {"sigma": 0.0}, "sitl": {"sensors": {
+            "flight_controller_on_estimate": on, "attitude": {"bias_deg": 1.0, "bias_tau_s": 1.0e6}}}}
+        cfg = load_sitl_config(PAPER, over)
+        with LockstepSitl(cfg, 5) as sim:
+            enc = mavlink2.MAVLink(None, 245, 191)
+            chaser = sim.link("chaser")
+            for k in range(50):
+                chaser.write(enc.set_attitude_target_encode(0, 1, 1, 7, level_east, 0, 0, 0, 0.5).pack(enc))
+                enc.seq = (enc.seq + 1) % 256
+                if k == 1:
+                    chaser.write(enc.command_long_encode(1, 1, 176, 0, 129, 6, 0, 0, 0, 0, 0).pack(enc))
+                sim.advance(0.02)
+            assert sim.stack.controllers["chaser"].mode.label == "OFFBOARD"
+            q = sim.stack.world.truth("chaser").quaternion
+            bias = np.degrees(sim.stack.endpoints["chaser"].telemetry.errors.attitude.value)
+            z = [2 * (q[1] * q[3] + q[0] * q[2]), 2 * (q[2] * q[3] - q[0] * q[1]), 1 - 2 * (q[1] ** 2 + q[2] ** 2)]
+            tilts[on] = (math.degrees(math.acos(min(1.0, z[2]))), float(np.hypot(bias[0], bias[1])))
+    assert tilts[False][0] < 0.05                                  # level on truth
+    assert tilts[True][0] == pytest.approx(tilts[True][1], abs=0.05) and tilts[True][1] > 0.2   # off by the bias
+
+
+def test_flying_on_the_estimate_is_off_by_default():
+    assert not load_sitl_config(PAPER).sitl.sensors.flight_controller_on_estimate

@@ -31,6 +31,7 @@ from sitl.flight.emulated.mixer import QuadMixer
 from sitl.flight.emulated.position_controller import PositionController
 from sitl.physics.bodies import KinematicBody, RigidBody
 from sitl.physics.model import ROTOR_YAW_SIGN, max_rotor_thrust, rotor_positions, vehicle_inertia
+from sitl.wire.sensor_errors import SensorErrors, rotate_body
 
 __all__ = ["EmulatedFlightController", "MotionSourceLoops", "RotorLoops"]
 
@@ -109,6 +110,8 @@ class RotorLoops:
         self.psp: PositionSetpoint | None = None
         self.position_output: tuple[tuple[float, float, float, float], float] | None = None  # last q_sp, thrust
         self.hold_pos = tuple(float(x) for x in cfg.scenario.chaser_start)
+        # the errors of the vehicle's own estimate, when it flies on it (``fly_on_estimate``); None: on truth
+        self.estimate: SensorErrors | None = None
         body.controller = self
 
     # ---- references (called by the flight controller when the commander decides) ----------------------
@@ -126,7 +129,7 @@ class RotorLoops:
         self.psp = sp
 
     def hold(self, position: Sequence[float] | None = None) -> None:
-        self.hold_pos = tuple(self._body.p) if position is None else tuple(float(x) for x in position)
+        self.hold_pos = tuple(self.flown_state()[0]) if position is None else tuple(float(x) for x in position)
         if self.loop is not _Loop.HOLD:
             self.pos.reset()
             self.position_output = None
@@ -134,7 +137,7 @@ class RotorLoops:
 
     def land(self) -> None:
         if self.loop is not _Loop.LAND:
-            self.hold_pos = tuple(self._body.p)
+            self.hold_pos = tuple(self.flown_state()[0])
             self.pos.reset()
             self.position_output = None
             self.loop = _Loop.LAND
@@ -163,6 +166,20 @@ class RotorLoops:
             return out
         return self._run_loops(body, loop, step)
 
+    def flown_state(self) -> tuple[list[float], list[float]]:
+        """Position and velocity the position loops fly on: truth, or truth plus the estimate's errors."""
+        body, est = self._body, self.estimate
+        if est is None:
+            return body.p, body.v
+        (e0, e1, e2), (f0, f1, f2) = est.position_error().tolist(), est.velocity_error().tolist()
+        p, v = body.p, body.v
+        return [p[0] + e0, p[1] + e1, p[2] + e2], [v[0] + f0, v[1] + f1, v[2] + f2]
+
+    def _attitude(self, body: RigidBody):  # noqa: ANN202 - 4 floats w, x, y, z
+        """Attitude the attitude loop flies on: truth, or truth turned by the estimate's attitude bias."""
+        est = self.estimate
+        return body.q if est is None else rotate_body(body.q, est.attitude.value).tolist()
+
     def _run_loops(self, body: RigidBody, loop: _Loop, step: int) -> list[float]:
         integrate = not body.on_ground
         if loop is _Loop.RATES:
@@ -177,12 +194,14 @@ class RotorLoops:
             elif loop is _Loop.POSITION:
                 psp = self.psp
                 yaw = self.yaw if psp.yaw_enu is None else psp.yaw_enu
-                q_sp, thrust = self.pos.update(body.p, body.v, psp.position_enu, yaw, v_ff=psp.velocity_enu)
+                p, v = self.flown_state()
+                q_sp, thrust = self.pos.update(p, v, psp.position_enu, yaw, v_ff=psp.velocity_enu)
                 self.position_output = (q_sp, thrust)
             else:
-                q_sp, thrust = self.pos.update(body.p, body.v, self.hold_pos, self.yaw, descend=loop is _Loop.LAND)
+                p, v = self.flown_state()
+                q_sp, thrust = self.pos.update(p, v, self.hold_pos, self.yaw, descend=loop is _Loop.LAND)
                 self.position_output = (q_sp, thrust)
-            tx, ty, tz = self.att.update(body.q, body.w, q_sp, integrate=integrate)
+            tx, ty, tz = self.att.update(self._attitude(body), body.w, q_sp, integrate=integrate)
         return self.mixer.mix(thrust * self.mass * self.amax, tx, ty, tz)
 
     def after_step(self, body: RigidBody) -> None:
@@ -248,6 +267,15 @@ class EmulatedFlightController:
         self._events: list[CommanderEvent] = []
         # boot armed in Hold where the world placed the vehicle
         loops.hold()
+
+    def fly_on_estimate(self, errors: SensorErrors) -> None:
+        """Fly the loops on the vehicle's own estimate (truth plus ``errors``, the ones its telemetry reports), as
+        PX4 flies on EKF2's ([sitl.sensors] flight_controller_on_estimate). A motion source has no loops to fly."""
+        loops = self._loops
+        if isinstance(loops, RotorLoops):
+            loops.estimate = errors
+            if loops.loop is _Loop.HOLD:    # booted in Hold: where it believes it is
+                loops.hold_pos = tuple(loops.flown_state()[0])
 
     # ---- state ----------------------------------------------------------------------------------------
     @property
