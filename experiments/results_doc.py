@@ -52,8 +52,8 @@ CAMPAIGNS = (
                   "Realistic world: each planner and estimator switch of configs/realistic.toml off, and all of them"),
     CampaignEntry("realistic_plant", "configs/campaigns/realistic_plant.toml",
                   "Realistic world: the emulated vehicle before it was measured against PX4 (the paper's white "
-                  "estimate noise, paper.toml's stiff Hold, every loop at 1 kHz), each step undone alone, and the "
-                  "three"),
+                  "estimate noise, paper.toml's stiff Hold, every loop at 1 kHz, the flight controller on truth), "
+                  "each step undone alone, and the first three"),
     CampaignEntry("realistic_px4", "configs/campaigns/realistic_px4.toml",
                   "Realistic world on real PX4: both vehicles on PX4 SITL firmware beside the emulated flight "
                   "controller, moderate turbulence, with and without the docking camera "
@@ -594,6 +594,20 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   the machine ran about 1.7x slower (the same commit's realistic campaign: 118 s against 71 s): 3.04x on the code of
   17-18 against 3.12x for the code before them, alternated in one run (paper profile 3.97 and 3.88x): below 5x that
   day, and no slower than before.
+- *The flight controller on its estimate.* PX4 flies on EKF2's estimate. The emulated flight controller flew on
+  truth, and only its telemetry carried the estimate's errors: its Hold stood still where PX4's wanders with its
+  estimate's error, and its attitude loop levelled the true attitude where PX4's levels its estimated one.
+  `[sitl.sensors] flight_controller_on_estimate` (on in `configs/realistic.toml`) now flies the position loops (Hold,
+  Land, OFFBOARD position) on the position and velocity with their bias and filter error, and the attitude loop on
+  the attitude with its bias. It leaves out the per-message white noise and the telemetry's latency: the controller
+  reads the estimator's current output (tests/test_sitl_realism_sensors.py: a Hold told to a point flies it off by
+  the bias and reports the point, on truth the reverse; a level attitude command flies the attitude bias). Rows "flight
+  controller on truth" above against campaign "realistic": precision 10/10 either way, 7.98 s mean dock time and 5 of
+  10 over 2 deg on truth, 8.10 s and 3 of 10 on the estimate; static 5.93 and 6.01 s, none over 2 deg; circling
+  flying target 6.54 and 7.50 s, none and 1 of 10 over 2 deg. That one (seed 4, 22.7 deg) is PX4's kind of crossing,
+  seen on the emulated vehicle for the first time on these seeds: after a go-around, the target sank in the wash at
+  0.3 m/s and then rose at 0.39 m/s into a chaser 8 cm off its axis, 6 cm above the docking point. The "on truth"
+  rows are the previous campaign's numbers bit for bit.
 
 Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
 the steps were made; probes on the same campaign file): the precision case docks 1/10 before both, 3/10 with the
@@ -605,9 +619,11 @@ precision trials, first 3 s of each mission; with the lateral weight of 13 the c
 it at 0.23 here and 0.29 on PX4). At moderate the two steps moved the cone counts by a trial or two
 either way (static 1, 0, 3 and 1 of 10 trials over 2 deg: before both, white noise, stiff Hold, both; circling
 flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is on this page's
-current planner (13-16) with the loop rates as the third step: before the three, white noise, stiff Hold, 1 kHz
-loops, all: precision 2/10, 3/10, 9/10, 10/10 and 10/10; static 3, 0, 1, 1 and 0 of 10 over 2 deg; circling flying
-target 1, 1, 0, 0 and 0 (with the target's own collision below in the white-noise, 1 kHz and all rows). PX4's looser
+current planner (13-18), with the loop rates as the third step and the flight controller on its estimate as the
+fourth (the first three rows keep it): before the three, white noise, stiff Hold, 1 kHz loops, on truth, all:
+precision 2/10, 2/10, 10/10, 10/10, 10/10 and 10/10 docked; static 1, 0, 1, 0, 0 and 0 of 10 over 2 deg; circling
+flying target 1, 0, 1, 0, 0 and 1; no collision in any row (the target's own collision of the next sentences is
+gone with 17). PX4's looser
 Hold lets the flying target be blown off its path: in the circling case, seed 3, gusts of up to 7.8 m/s carried it
 1.1 m outside its circle and one of its rotors touched the obstacle (the one collision of the realistic campaign; the
 target's own, with the chaser 0.6 m above it, following). Its mechanism: the Hold's slow velocity integrator
@@ -765,10 +781,12 @@ emulated vehicle before these steps; the ablation table above is the current pro
    0.59 -> 0.81 m) and no contact. Over seeds 1-20 of the flying targets (moderate constant velocity and circling,
    severe circling; a probe with the 0.35 m margin) the keep-out changed only seed 3; with 0.6 m it also acts in
    circling seed 2 (dock time 8.92 s against 9.84 s without it at moderate, 10.32 against 10.05 s at severe; the
-   campaign rows against the ablation rows). On real PX4 it never acted in the 30 flying-target trials of
+   campaign rows against the ablation rows, on the flight controller flying on truth). On real PX4 it never acted in the 30 flying-target trials of
    "Realistic world on real PX4" (no keep-out line in any target log). In a lockstep test a target flown straight at the
    obstacle hits it without the keep-out and stops 0.24 m inside the shell with it (tests/test_target_keepout.py).
-   Ablation rows "no target keep-out": the campaign without it.
+   Ablation rows "no target keep-out": the campaign without it. On the flight controller flying on its estimate
+   (the plant paragraph) the target's Hold wanders more, and without the keep-out its rotors touch the obstacle:
+   33 collisions over the ten seeds at moderate and 10 at severe (5 and 2 on truth); with it, none.
 18. **The capture hold 2 cm higher** (`planner.capture_hold_fraction` 0.55 instead of 0.45, 11.6 cm above the
    docking point). The remaining crossings of 15 were all in the last 0.1 s before the latch: inside the capture
    sphere the latch waits for the relative speed to fall under eps_v, and there a target bobbing up in the wash
@@ -812,20 +830,25 @@ instead of 20 s: 5/10. Planning with a cone 5 or 10 deg narrower than the dockin
 probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, but on the two flying moving targets
 8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
 
-Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, with 13-18):
-moderate turbulence with the wash on, static 10/10, 0.00 / 0.00 deg (before the switches 9/10, 25.75 / 79.16),
-constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 /
-0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target (its companion
-commands them to its own flight controller) 10/10, 0.13 / 1.29 deg (constant velocity) and 10/10, 0.00 / 0.00 deg
-(circling), no collision: the target's own collision of seed 3 is gone with its keep-out (17; without it, ablation
-row "no target keep-out", 5 contacts again). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is met on
-the emulated flight controller for these seeds: 50/50 docked, no collision, no trial over 2 deg. Light with the wash
-on: static, flying constant velocity and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static
-10/10, 0.00 / 0.00; flying constant velocity 10/10, 2.14 / 19.38 deg and flying circling 10/10, 1.23 / 12.25 deg (one
-trial of ten over 2 deg in each). With the wash off: light, moderate and severe 10/10 at 0.00 deg. Precision (eps
-0.05) 10/10, no collision, 7.98 s mean dock time, its cone 4.42 / 15.76 deg (the goal there is docking; at eps_p
-0.05 the hold is 2.75 cm above the docking point). Over seeds 1-20 (probes) 1 of the 100 moderate trials crosses the
-cone by more than 2 deg (static seed 14, 3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the
+Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, flying on its
+estimate, with 13-18): moderate turbulence with the wash on, static 10/10, 0.00 / 0.00 deg (before the switches
+9/10, 25.75 / 79.16), constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions),
+circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target
+(its companion commands them to its own flight controller) 10/10, 0.00 / 0.00 deg (constant velocity) and 10/10,
+2.27 / 22.72 deg (circling), no collision: the target's own collision of seed 3 is gone with its keep-out (17;
+without it, ablation row "no target keep-out", contacts again). The moderate goal (>= 95 % docked, no collision,
+<= 2 deg) is missed on the emulated flight controller by one trial: 50/50 docked, no collision, 1 of 50 over 2 deg
+(circling flying target seed 4, PX4's kind of late crossing: the target rising into the chaser in the wash, see the
+plant paragraph). On the flight controller flying on truth (the campaign before it, the plant table's "on truth"
+rows for two of the cases) it was met: 50/50, no trial over 2 deg, the worst 1.29 deg. Light with the wash on:
+static, flying constant velocity and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static 10/10,
+0.00 / 0.00; flying constant velocity 10/10, 2.13 / 12.93 deg (two trials of ten over 2 deg) and flying circling
+10/10, 0.00 / 0.00 deg. With the wash off: light, moderate and severe 10/10 at 0.00 deg. Precision (eps 0.05) 10/10,
+no collision, 8.10 s mean dock time, its cone 3.39 / 17.54 deg (the goal there is docking; at eps_p 0.05 the hold is
+2.75 cm above the docking point). Over seeds 1-20 on the flight controller flying on its estimate (seeds 11-20 a
+probe) 2 of the 100 moderate trials cross the cone by more than 2 deg (flying circling target, seeds 4 and 16: 22.7
+and 2.2 deg), and the precision case docks 20/20 (10.55 s mean dock time over seeds 11-20). On truth (probes) 1 of
+the 100 (static seed 14, 3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the
 last 0.1 s before the latch with the target bobbing in the wash (18); before this page's 14-16 4 of 100 as well,
 three of them its planner's own sideways step (14); with Table I's lateral weight 23 of 100, and 14 of 100 on the
 emulated vehicle before it was measured against PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts). A
@@ -838,17 +861,20 @@ The precision goal is met on both flight controllers: 10/10 here and
 precision case", seeds 1-10).
 Real PX4 in the moderate world (table "Realistic world on real PX4", seeds 1-10, both vehicles, with the docking
 camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; this
-page's code, 13-18): static 10/10, 0.12 / 1.19 deg, the flying constant-velocity target 10/10, 0.26 / 2.56 deg, the
-flying circling target 10/10, 0.56 / 5.56 deg, 0 collisions: 30/30 docked and 2 of 30 over 2 deg, against 1 of 30
-on the code before 17-18 and 6 of 30 before 13-16. The PX4 moderate goal is missed by those two trials. Both are the
-target on PX4's Hold bobbing up in the wash in the last half second: constant velocity seed 4 (the same seed as the
-one crossing before, then 12.6 deg) rose at 0.36 m/s into a chaser 5.4 cm off its axis and the latch closed at
-8.4 cm of height, 2.6 deg outside the cone; circling seed 9 lurched 0.28 m/s sideways at 15 cm of height (5.6 deg,
-then back inside; captured 0.6 s later). Without the camera: PX4 9/10, 4.84 / 25.22 deg (3 of 10 over 2 deg, one
-timeout; the 2 collisions are the target's body on the ground 1.2 s after the capture of seed 10, the latched pair
-sinking from 0.7 m), the emulated flight controller 9/10, 1.96 / 11.30 deg (2 of 10, one timeout). PX4 trials are
-not bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and
-0, 1 and 0 of 10 over 2 deg (static, flying constant velocity, flying circling).
+page's code, 13-18; the PX4 rows do not use the emulated flight controller): static 10/10, 0.88 / 8.80 deg, the
+flying constant-velocity target 10/10, 0.50 / 4.98 deg, the flying circling target 10/10, 0.00 / 0.00 deg, 0
+collisions: 30/30 docked and 2 of 30 over 2 deg. The PX4 moderate goal is missed by those two trials. The run before
+on the same planner (13-18) also had 2 of 30, on other seeds (flying constant velocity seed 4, 2.56 deg; flying
+circling seed 9, 5.56 deg): 4 of 60 over the two runs. All four are the last half second with the target on PX4's
+Hold in the wash and the chaser 5-11 cm off its axis: static seed 9 here, 10 cm above the docking point and 8 cm
+off it with the target rising at 0.27 m/s (8.8 deg); constant velocity seed 9, 15 cm up and 10.5 cm off at the
+latch (5.0 deg); in the run before, constant velocity seed 4 rose at 0.36 m/s into a chaser 5.4 cm off its axis
+(latched at 8.4 cm, 2.6 deg) and circling seed 9 lurched 0.28 m/s sideways at 15 cm (5.6 deg, then back inside;
+captured 0.6 s later). Without the camera: PX4 10/10, 4.38 / 29.48 deg (3 of 10 over 2 deg), no collision (the run
+before: one timeout, and the latched pair of seed 10 sank 1.2 s after its capture until the target's body touched
+the ground, 2 collisions), the emulated flight controller 10/10, 2.07 / 12.47 deg (2 of 10). PX4 trials are not
+bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and 0, 1
+and 0 of 10 over 2 deg (static, flying constant velocity, flying circling).
 PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
