@@ -133,6 +133,9 @@ class RelativeTrackConfig(_Strict):
     # velocity measurements' noise: realistic, moderate, seeds 1-20, 9 of 60 trials over 2 deg of the cone against
     # 6 without (static, constant velocity, circling), so off
     fuse_newest_velocity: bool = False
+    # carry the fused state to the asked time by the measured relative velocity's change since the last measurement
+    # fused, not at constant velocity (relative_track.py ``_increment``); ignored with fuse_newest_velocity
+    carry_velocity_increments: bool = False
 
 
 class PlannerDisturbanceConfig(_Strict):

@@ -130,3 +130,40 @@ def test_in_a_lockstep_trial_the_relative_velocity_follows_truth_from_either_vel
     assert len(errors) > 100
     # the largest axis: a few cm/s, the estimates' noise (measured: filter 0.04, reported 0.06), not a lag or a sign
     assert np.median(errors) < 0.08
+
+
+def _closing_pair(carry: bool) -> tuple[RelativeTrack, float]:
+    """2 s at rest (camera 30 Hz, estimates' relative velocity 100 Hz), then, after the last frame, the relative
+    velocity ramps at 1 m/s^2 (a target rebounding in the wash) and the estimates see it before the camera."""
+    track = RelativeTrack(RelativeTrackConfig(enabled=True, velocity_bias_std=0.015, carry_velocity_increments=carry))
+    bias = np.array([0.01, -0.01, 0.02])      # the estimates' relative velocity is biased: the increment cancels it
+    for k in range(60):
+        t = k / 30.0
+        for j in range(3):
+            track.add_velocity(t - 0.03 + 0.01 * j, bias)
+        track.add_detection(t, np.array([0.0, 0.0, -0.3]))
+    last = 59 / 30.0
+    for j in range(1, 8):                      # measurements at last + 10 .. 70 ms
+        track.add_velocity(last + 0.01 * j, bias + np.array([0.0, 0.0, 1.0 * 0.01 * j]))
+    return track, last
+
+
+def test_carrying_by_velocity_increments_follows_the_relative_acceleration_since_the_last_frame():
+    track, last = _closing_pair(carry=True)
+    r, v = track.state(last + 0.07)
+    # the velocity changed by 0.07 m/s since the frame, the position by the integral 0.5 * 1 * 0.07^2 = 2.45 mm
+    assert v[2] == pytest.approx(0.07, abs=0.004)
+    assert v[:2] == pytest.approx([0.0, 0.0], abs=0.004)
+    assert r[2] - (-0.3) == pytest.approx(0.00245, abs=0.0006)
+    r_late, v_late = track.state(last + 0.09)  # beyond the newest measurement the increment is held
+    assert v_late[2] == pytest.approx(v[2], abs=1e-12)
+    assert r_late[2] - r[2] == pytest.approx(v[2] * 0.02, abs=1e-4)
+    _, v_frame = track.state(last)             # at the frame itself nothing is added
+    assert v_frame[2] == pytest.approx(0.0, abs=0.004)
+
+
+def test_without_the_increments_the_state_is_carried_at_constant_velocity():
+    track, last = _closing_pair(carry=False)
+    r, v = track.state(last + 0.07)
+    assert v[2] == pytest.approx(0.0, abs=0.004)
+    assert r[2] == pytest.approx(-0.3, abs=0.001)

@@ -62,6 +62,7 @@ class RelativeTrack:
         self._t = -math.inf                 # truth time of the state
         self._last_detection = -math.inf
         self._velocities: deque = deque(maxlen=64)   # (time, relative velocity) waiting for a later detection
+        self._reference: tuple[float, list[float]] | None = None   # the newest velocity measurement taken off the queue
 
     @property
     def velocity_bias(self) -> tuple[float, float, float]:
@@ -135,6 +136,7 @@ class RelativeTrack:
         r_vel = cfg.velocity_noise_mps ** 2
         while self._velocities and self._velocities[0][0] <= t:
             tv, v = self._velocities.popleft()
+            self._reference = (tv, v)
             if tv >= self._t:
                 self._predict(tv)
                 self._update(1, v, r_vel)
@@ -151,6 +153,8 @@ class RelativeTrack:
     def _start(self, t: float, z: list[float], r_pos: float) -> None:
         # the relative velocity from the newest estimates at hand, else at rest
         v = list(self._velocities[-1][1]) if self._velocities else [0.0, 0.0, 0.0]
+        older = [(tv, vv) for tv, vv in self._velocities if tv <= t]
+        self._reference = older[-1] if older else None
         self._velocities = deque(((tv, vv) for tv, vv in self._velocities if tv > t), maxlen=64)
         # the bias estimate survives a restart (it belongs to the two estimates, not to the track)
         self._r, self._v = list(z), [v[i] - self._b[i] for i in range(3)]
@@ -168,11 +172,17 @@ class RelativeTrack:
         carried to t at constant velocity. The velocity measurements since then wait for a later detection (so
         that every measurement is fused in time order); with ``fuse_newest_velocity`` they are first applied to a
         copy, so the answer is as recent as the newest of them (fresher, and noisier: off in
-        configs/realistic.toml, see the config key)."""
+        configs/realistic.toml, see the config key). With ``carry_velocity_increments`` the state is carried to t
+        by the change of the measured relative velocity since the last measurement fused instead of at constant
+        velocity (see :meth:`_increment`)."""
         assert self._r is not None
         if not self.cfg.fuse_newest_velocity:
             dt = t - self._t
             r, v = self._r, self._v
+            if self.cfg.carry_velocity_increments:
+                dv, dr = self._increment(t)
+                return (np.array([r[0] + v[0] * dt + dr[0], r[1] + v[1] * dt + dr[1], r[2] + v[2] * dt + dr[2]]),
+                        np.array([v[0] + dv[0], v[1] + dv[1], v[2] + dv[2]]))
             return np.array([r[0] + v[0] * dt, r[1] + v[1] * dt, r[2] + v[2] * dt]), np.array(v)
         saved = (self._r, self._v, self._b, self._p, self._t)
         try:
@@ -188,3 +198,40 @@ class RelativeTrack:
             return np.array([r[0] + v[0] * dt, r[1] + v[1] * dt, r[2] + v[2] * dt]), np.array(v)
         finally:
             self._r, self._v, self._b, self._p, self._t = saved
+
+    def _increment(self, t: float) -> tuple[list[float], list[float]]:
+        """(velocity change, position change beyond constant velocity) from the track's time to t, read off the
+        measured relative velocities waiting for the next detection.
+
+        Why: the fused state stands one camera latency and up to a frame (40-73 ms) behind t. Carried at constant
+        velocity over that, it misses what the pair's relative acceleration did meanwhile: a target rebounding in the
+        wash at 1 m/s^2 is 7 cm/s off by the time the planner reads it (the relative velocity then leads the chaser
+        below its hold height). The estimates' relative velocity has seen that change already; its increment since
+        the last measurement fused is nearly free of the estimates' errors (their bias and filter error are
+        correlated over seconds, the interval is tens of milliseconds), unlike the measurement itself, which
+        ``fuse_newest_velocity`` fuses with its noise. The increment is a line through the measurements (zero at the
+        reference), held after the newest; its integral from the track's time gives the position's share."""
+        dv = [0.0, 0.0, 0.0]
+        dr = [0.0, 0.0, 0.0]
+        if self._reference is None:
+            return dv, dr
+        t_prev, v0 = self._reference
+        d_prev = [0.0, 0.0, 0.0]
+        start = self._t
+        for tv, v in self._velocities:
+            if tv > t:
+                break
+            d = [v[0] - v0[0], v[1] - v0[1], v[2] - v0[2]]
+            a = max(t_prev, start)
+            if tv > a and tv > t_prev:
+                # the line from (t_prev, d_prev) to (tv, d), integrated over [a, tv]
+                w = (a - t_prev) / (tv - t_prev)
+                for i in range(3):
+                    da = d_prev[i] + w * (d[i] - d_prev[i])
+                    dr[i] += 0.5 * (da + d[i]) * (tv - a)
+            t_prev, d_prev = tv, d
+        tail = t - max(t_prev, start)
+        if tail > 0.0:
+            for i in range(3):
+                dr[i] += d_prev[i] * tail
+        return d_prev, dr
