@@ -134,7 +134,12 @@ class RelativeTrackConfig(_Strict):
     # 6 without (static, constant velocity, circling), so off
     fuse_newest_velocity: bool = False
     # carry the fused state to the asked time by the measured relative velocity's change since the last measurement
-    # fused, not at constant velocity (relative_track.py ``_increment``); ignored with fuse_newest_velocity
+    # fused, not at constant velocity (relative_track.py ``_increment``); ignored with fuse_newest_velocity. The
+    # planner's relative velocity in the approach, against truth (realistic, moderate, seeds 1-6, x / y / z rms):
+    # static flying target 4.4 / 3.4 / 6.3 -> 2.1 / 2.3 / 4.2 cm/s, circling 3.5 / 3.8 / 7.4 -> 2.6 / 2.9 / 4.9; the
+    # position unchanged (0.5-0.8 cm). No docking gain: seeds 1-20, five moderate cases, 2 of 100 trials over 2 deg
+    # of the cone either way (the crossings moved: circling flying 4 and 16 without, static 14 in a 7-8 m/s gust and
+    # circling 16 with), all docked, no collision; precision 20/20 docked either way. So off, for now
     carry_velocity_increments: bool = False
 
 

@@ -22,7 +22,7 @@ if [ "$#" -gt 0 ]; then
 fi
 run_pytest -n 2 tests --ignore=tests/integration
 unit_rc=$?
-run_pytest tests/integration
+run_pytest --durations=12 tests/integration   # the slowest, for CI's time budget
 integration_rc=$?
 if [ "$unit_rc" -ne 0 ]; then exit "$unit_rc"; fi
 exit "$integration_rc"

@@ -45,7 +45,11 @@ def test_offboard_killed_mid_approach_vehicle_holds_within_1_2_s_sinks_under_0_3
         truth = stop_and_read_truth(sup, tmp_path)
 
     t_sp, _ = truth.commands.select("chaser", "set_attitude_target")
-    assert len(t_sp) > 50
+    # Mid-approach with a live stream: setpoints over at least 1 s before the kill, never a gap that PX4's own
+    # offboard check (2 Hz) would call lost. Not a rate: on a starved 2-core machine the single-threaded companion
+    # sent one per replan (28 in 3.1 s of SITL time at speed 2 in a CI rehearsal), and the failsafe is the test.
+    assert len(t_sp) >= 10 and t_sp[-1] - t_sp[0] >= 1.0, f"{len(t_sp)} setpoints: no stream before the kill"
+    assert float(np.diff(t_sp).max()) < 0.5, f"setpoint gap {float(np.diff(t_sp).max()):.3f} s before the kill"
     last_setpoint = float(t_sp[-1])
     hold_t = float(hold.payload["t"])
     assert not truth.capture_time_s or truth.capture_time_s > hold_t, "captured before the kill: not mid-approach"
