@@ -8,6 +8,10 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[test,bench,cluster]"
+# Byte-compile the project once: where PYTHONDONTWRITEBYTECODE is set (this machine's image sets it), an editable
+# install never caches its bytecode, and every process the demo and the tests start compiled the packages again
+# (imports of the three entry points 0.62-0.74 s, against 0.41-0.51 s compiled). A stale .pyc is recompiled in memory.
+.venv/bin/python -m compileall -q -j 0 offboard sitl experiments dockconfig >/dev/null || true
 # The PX4 SITL build for autopilot = "px4" (dock-sitl --autopilot px4): unpacked once into .px4/px4-sitl.
 PX4_TAR=../shared/px4/px4-sitl-x86_64.tar.xz
 if [ -f "$PX4_TAR" ] && [ ! -x .px4/px4-sitl/bin/px4 ]; then
