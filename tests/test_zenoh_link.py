@@ -136,7 +136,18 @@ def test_latest_subscriber_keeps_only_the_newest_sample(pair):
     deliver(publish, latest, b"warm-up")
     for i in range(20):
         publish(f"sample {i}".encode())
-    wait_for(lambda: latest.counters.received >= 21)
+    # The publisher drops under congestion (a late state is worthless), and a starved CI machine did drop some of
+    # the burst: repeat the newest until 20 have arrived after the warm-up; the newest stays "sample 19".
+    deadline = time.monotonic() + 5.0
+    repeated = False
+    while latest.counters.received < 21 and time.monotonic() < deadline:
+        time.sleep(0.05)
+        if latest.counters.received < 21:
+            publish(b"sample 19")
+            repeated = True
+    assert latest.counters.received >= 21, latest.counters
+    if repeated:
+        time.sleep(0.2)   # a repeat still in flight must land before the take below
     payload, _ = latest.take()
     assert payload == b"sample 19"
     assert latest.take() is None
