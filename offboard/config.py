@@ -139,7 +139,10 @@ class RelativeTrackConfig(_Strict):
     # static flying target 4.4 / 3.4 / 6.3 -> 2.1 / 2.3 / 4.2 cm/s, circling 3.5 / 3.8 / 7.4 -> 2.6 / 2.9 / 4.9; the
     # position unchanged (0.5-0.8 cm). No docking gain: seeds 1-20, five moderate cases, 2 of 100 trials over 2 deg
     # of the cone either way (the crossings moved: circling flying 4 and 16 without, static 14 in a 7-8 m/s gust and
-    # circling 16 with), all docked, no collision; precision 20/20 docked either way. So off, for now
+    # circling 16 with), all docked, no collision; precision 20/20 docked either way. On PX4 (both vehicles, camera,
+    # moderate, seeds 1-10 of static, constant-velocity and circling flying targets) it was worse: 30/30 docked but
+    # 5 of 30 over 2 deg and one trial with 2 contacts with the target (constant-velocity seed 9), against 2 of 30 and
+    # none on main (docs/results.md). So off
     carry_velocity_increments: bool = False
 
 
