@@ -10,7 +10,7 @@ fi
 .venv/bin/python -m pip install -q -e ".[test,bench,cluster]"
 # Byte-compile the project once: where PYTHONDONTWRITEBYTECODE is set (this machine's image sets it), an editable
 # install never caches its bytecode, and every process the demo and the tests start compiled the packages again
-# (imports of the three entry points 0.62-0.74 s, against 0.41-0.51 s compiled). A stale .pyc is recompiled in memory.
+# (imports of the three entry points 0.62-0.74 s, against 0.37-0.51 s compiled, in two measurements). A stale .pyc is recompiled in memory.
 .venv/bin/python -m compileall -q -j 0 offboard sitl experiments dockconfig >/dev/null || true
 # The PX4 SITL build for autopilot = "px4" (dock-sitl --autopilot px4): unpacked once into .px4/px4-sitl.
 PX4_TAR=../shared/px4/px4-sitl-x86_64.tar.xz

@@ -223,7 +223,7 @@ class RelativeTrack:
                 break
             d = [v[0] - v0[0], v[1] - v0[1], v[2] - v0[2]]
             a = max(t_prev, start)
-            if tv > a and tv > t_prev:
+            if tv > a:
                 # the line from (t_prev, d_prev) to (tv, d), integrated over [a, tv]
                 w = (a - t_prev) / (tv - t_prev)
                 for i in range(3):
