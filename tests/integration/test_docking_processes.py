@@ -1,20 +1,16 @@
 """The stack as separate processes on loopback: real UDP MAVLink, real Zenoh, real MuJoCo SITL.
 
 Docking outcome and contacts come from SITL truth (its EVENT lines and truth summary), never from the
-companion's own belief.
+companion's own belief. The target companion killed mid-approach is test_faults_target_killed.py.
 """
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
 
-from experiments.orchestration.demo import (
-    DemoOptions, collision_count, is_capture, pick_ports, run_demo, start_stack, start_target,
-)
-from experiments.orchestration.supervisor import Line, Supervisor
+from experiments.orchestration.demo import DemoOptions, run_demo
 from offboard.config import load_offboard_config
 
 pytestmark = pytest.mark.integration
@@ -48,34 +44,3 @@ def _why(result) -> str:
     log = (result.run_dir / "sitl.log").read_text() if (result.run_dir / "sitl.log").exists() else ""
     hits = [line for line in log.splitlines() if "collision" in line][:5]
     return f"{result.reason}; dock time {result.dock_time_s}; collisions {result.collisions}: {hits}"
-
-
-def _progress(line: Line) -> dict | None:
-    if line.process == "offboard" and line.tag == "PROGRESS" and isinstance(line.payload, dict):
-        return line.payload
-    return None
-
-
-def test_target_companion_killed_mid_approach_aborts_then_resumes_and_docks(tmp_path):
-    opts = DemoOptions(CONFIGS / "paper.toml", tmp_path, seed=3, speed_factor=1.0, quiet=True)
-    ports = pick_ports()
-    with Supervisor(tmp_path) as sup:
-        start_stack(sup, opts, ports)
-        approach = sup.wait_for(lambda l: (p := _progress(l)) is not None and p["phase"] == "approach", timeout=60)
-        assert approach is not None, "chaser never reached the approach phase"
-        sup.kill("target")
-        t_kill = approach.payload["t"]
-        # The last progress line before the kill is within 0.2 s (wall = sim at speed 1) of the kill.
-        aborted = sup.wait_for(lambda l: (p := _progress(l)) is not None and p["phase"] == "abort", timeout=10)
-        assert aborted is not None, "chaser did not abort after the target companion died"
-        assert aborted.payload["t"] - t_kill <= 0.5 + 0.2
-        # Hold the standoff for a while without the target: no capture, no contact.
-        time.sleep(2.0)
-        assert not any(is_capture(l) for l in sup.children["sitl"].lines)
-        start_target(sup, opts, ports)
-        resumed = sup.wait_for(lambda l: (p := _progress(l)) is not None and p["phase"] in ("standoff", "approach"),
-                               timeout=20)
-        assert resumed is not None, "chaser did not resume when the target came back"
-        captured = sup.wait_for(is_capture, timeout=60)
-        assert captured is not None, "not docked after resuming"
-        assert collision_count(sup.children["sitl"].lines) == 0

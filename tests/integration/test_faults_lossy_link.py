@@ -4,12 +4,15 @@ MAVLink link (multi-process, speed factor 1, so the 50 ms are 50 ms of vehicle t
     dock-sitl --(chaser offboard link)--> FaultProxy --> dock-offboard      (dock-target talks to the SITL directly)
 
 Outcome from SITL truth: its capture and collision EVENT lines. Needs >= 9 of 10 seeds docked, no collision in any.
+The seeds run two stacks at a time: at speed factor 1 a stack waits on the clock most of the time (about half a core
+here), and the ten seeds one after another were the longest test in CI (about 2 minutes).
 """
 
 from __future__ import annotations
 
 import subprocess
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -25,6 +28,7 @@ pytestmark = pytest.mark.integration
 
 LOSSY = Faults(drop=0.2, delay_s=0.05)
 SEEDS = range(1, 11)
+CONCURRENT_STACKS = 2
 WALL_LIMIT_S = 25.0  # a docking run takes ~5 s of flight here; the rest is start-up and a generous margin
 
 
@@ -58,7 +62,10 @@ def _one_seed(run_dir, seed: int) -> dict:
 
 
 def test_docks_in_9_of_10_seeds_through_20_percent_loss_and_50_ms_delay_without_collision(tmp_path):
-    results = [_one_seed(tmp_path / f"seed{seed}", seed) for seed in SEEDS]
+    # Each seed has its own ports, proxy and Supervisor; a child's PR_SET_PDEATHSIG follows the thread that started
+    # it, and the pool's threads outlive every stack (each is stopped inside _one_seed).
+    with ThreadPoolExecutor(max_workers=CONCURRENT_STACKS) as pool:
+        results = list(pool.map(lambda seed: _one_seed(tmp_path / f"seed{seed}", seed), SEEDS))
     for r in results:
         o = r["offboard"] or {}
         print(f"MEASURED seed {r['seed']}: docked={r['docked']} capture_t={r['capture_t']} "

@@ -43,19 +43,12 @@ def _dock(tmp_path: Path, config: Path, seed: int):
     return result
 
 
-def test_static_target_docks_with_both_vehicles_on_px4(tmp_path, px4_free):
-    result = _dock(tmp_path, PAPER, seed=1)
-    assert result.docked, result.reason
-    assert result.collisions == 0
-    summary = result.offboard_summary or {}
-    assert summary.get("preflight") == "handed_over"   # it flew up from the ground itself
-    assert result.dock_time_s is not None and result.dock_time_s < 15.0
-
-
 def test_constant_velocity_target_docks_with_both_vehicles_on_px4(tmp_path, px4_free):
     result = _dock(tmp_path, CONSTANT_VELOCITY, seed=1)
     assert result.docked, result.reason
     assert result.collisions == 0
+    summary = result.offboard_summary or {}
+    assert summary.get("preflight") == "handed_over"   # it flew up from the ground itself
     assert result.dock_time_s is not None and result.dock_time_s < 15.0
 
 
@@ -125,6 +118,7 @@ def test_companion_killed_mid_approach_px4_failsafe_holds_within_com_of_loss_t(t
 
 
 def test_a_campaign_case_on_px4_runs_the_px4_stack_and_reads_its_metrics_from_the_run_folder(tmp_path, px4_free):
+    # also the static target docking on PX4 (both vehicles, the target flown by PX4 as a rigid body)
     from experiments.campaign import load_campaign, run_campaign
 
     camp_file = tmp_path / "px4_case.toml"
