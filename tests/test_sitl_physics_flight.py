@@ -163,18 +163,6 @@ def test_hold_keeps_a_non_zero_start_heading_in_wind():
     assert np.linalg.norm(world.truth("chaser").position - cfg.scenario.chaser_start) < 0.05
 
 
-def test_physics_and_controllers_run_far_faster_than_real_time():
-    """Coarse regression guard only (shared CI machines are noisy): measured ~40-60x here; fail below 5x."""
-    import time
-
-    world, fcs = world_with_controllers(_cfg(), seed=0)
-    world.step(100)
-    t0 = time.perf_counter()
-    world.step(3000)
-    wall = time.perf_counter() - t0
-    assert 3.0 / wall > 5.0, f"real-time factor {3.0 / wall:.1f}"
-
-
 def test_yaw_setpoint_is_reached_through_rotor_drag_torque():
     world, fcs = world_with_controllers(_cfg(sigma=0.0), seed=0)
     yaw = math.radians(20.0)

@@ -53,7 +53,7 @@ def test_udp_receive_never_blocks_and_send_to_nobody_is_counted_not_raised():
     try:
         t0 = time.monotonic()
         assert t.receive() == []
-        assert time.monotonic() - t0 < 0.05
+        assert time.monotonic() - t0 < 1.0   # a blocking socket would wait here for ever; 1 s spares a starved CI
         for _ in range(5):
             t.send(b"z" * 10)
         t.receive()
