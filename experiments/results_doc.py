@@ -15,6 +15,7 @@ import json
 import logging
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -393,6 +394,21 @@ def goals_table(checks: list[GoalCheck]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _strip_blank(lines: list[str]) -> list[str]:
+    while lines and not lines[0].strip():
+        lines = lines[1:]
+    return lines
+
+
+def _with_carried(checks: list[GoalCheck], results: dict[str, CampaignResults],
+                  carried: Carried | None) -> list[GoalCheck]:
+    """The goal rows, plus the carried document's rows for its campaigns that were not rerun (none when every
+    campaign ran or nothing is carried)."""
+    if carried is None or all(e.key in results for e in CAMPAIGNS):
+        return checks
+    return checks + carried.goals(checks)
+
+
 def benchmark_section(bench: dict | None) -> str:
     if bench is None:
         return "No `runs/benchmark.json`: run `.venv/bin/python benchmarks/campaign.py --json runs/benchmark.json`.\n"
@@ -545,6 +561,15 @@ static case's maximum is lower and the constant-velocity case worse; without the
 hover-thrust estimate (9) both cases are about as good; without the velocity-bias state (12) both are better here
 (and the same over seeds 1-20). Each difference is one or two trials, and over seeds 1-20 about one trial in ten of
 every variant crosses the cone by more than 2 deg; they are kept on for the reasons given and not claimed as gains.
+On this page's planner (with 19; the table above) four rows still differ on these seeds: without the docking
+camera (10) 9/10, 1.47 / 7.81 deg and 10/10, 2.65 / 17.62 deg; with Table I's lateral weight (13) 10/10, 2.65 /
+11.14 and 10/10, 0.39 / 3.94 deg; without the target keep-out (17) 43 and 2 collision episodes (moderate, severe);
+the planner before them all 10/10, 28.25 / 90.01 deg with 2 collisions and 10/10, 47.07 / 107.83 deg with 8. Every
+other row docks 10/10 at 0.00 deg. Without the capture hold (5) both cases dock sooner (5.13 and 5.03 s against
+6.77 and 6.14 s) and as clean: the crossings 18 and 19 answer were on the flying circling target, which these rows
+do not fly, and a hold of 0 with q_z 15 over seeds 1-20 of the five cases has not been measured. The rows "capture
+hold 0.55 and Table I vertical weight" reproduce the campaign before 19 trial for trial (6.01 / 6.72 s; 7.50 / 13.21
+s, 2.27 / 22.72 deg).
 
 **The emulated vehicle measured against PX4** (issue 14; `configs/campaigns/realistic_plant.toml`, table above).
 The precision case docked 5/5 on real PX4 and 1/10 on the emulated flight controller, so for it the emulator was
@@ -601,13 +626,14 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   Land, OFFBOARD position) on the position and velocity with their bias and filter error, and the attitude loop on
   the attitude with its bias. It leaves out the per-message white noise and the telemetry's latency: the controller
   reads the estimator's current output (tests/test_sitl_realism_sensors.py: a Hold told to a point flies it off by
-  the bias and reports the point, on truth the reverse; a level attitude command flies the attitude bias). Rows "flight
-  controller on truth" above against campaign "realistic": precision 10/10 either way, 7.98 s mean dock time and 5 of
-  10 over 2 deg on truth, 8.10 s and 3 of 10 on the estimate; static 5.93 and 6.01 s, none over 2 deg; circling
-  flying target 6.54 and 7.50 s, none and 1 of 10 over 2 deg. That one (seed 4, 22.7 deg) is PX4's kind of crossing,
+  the bias and reports the point, on truth the reverse; a level attitude command flies the attitude bias). On the
+  planner before 19, rows "flight controller on truth" against campaign "realistic": precision 10/10 either way,
+  7.98 s mean dock time and 5 of 10 over 2 deg on truth, 8.10 s and 3 of 10 on the estimate; static 5.93 and 6.01 s,
+  none over 2 deg; circling flying target 6.54 and 7.50 s, none and 1 of 10 over 2 deg. That one (seed 4, 22.7 deg) is PX4's kind of crossing,
   seen on the emulated vehicle for the first time on these seeds: after a go-around, the target sank in the wash at
-  0.3 m/s and then rose at 0.39 m/s into a chaser 8 cm off its axis, 6 cm above the docking point. The "on truth"
-  rows are the previous campaign's numbers bit for bit.
+  0.3 m/s and then rose at 0.39 m/s into a chaser 8 cm off its axis, 6 cm above the docking point (19 answers
+  it). With 19 (the table above): precision 9/10 on truth, 9.64 s, 4 of 10 over 2 deg, against 10/10, 10.22 s and 6
+  of 10 on the estimate; static 6.57 and 6.77 s, circling flying target 7.66 and 7.77 s, none over 2 deg either way.
 
 Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
 the steps were made; probes on the same campaign file): the precision case docks 1/10 before both, 3/10 with the
@@ -619,11 +645,13 @@ precision trials, first 3 s of each mission; with the lateral weight of 13 the c
 it at 0.23 here and 0.29 on PX4). At moderate the two steps moved the cone counts by a trial or two
 either way (static 1, 0, 3 and 1 of 10 trials over 2 deg: before both, white noise, stiff Hold, both; circling
 flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is on this page's
-current planner (13-18), with the loop rates as the third step and the flight controller on its estimate as the
+current planner (13-19), with the loop rates as the third step and the flight controller on its estimate as the
 fourth (the first three rows keep it): before the three, white noise, stiff Hold, 1 kHz loops, on truth, all:
-precision 2/10, 2/10, 10/10, 10/10, 10/10 and 10/10 docked; static 1, 0, 1, 0, 0 and 0 of 10 over 2 deg; circling
-flying target 1, 0, 1, 0, 0 and 1; no collision in any row (the target's own collision of the next sentences is
-gone with 17). PX4's looser
+precision 7/10, 8/10, 10/10, 10/10, 9/10 and 10/10 docked; static 1, 0, 0, 0, 0 and 0 of 10 over 2 deg; circling
+flying target 1, 0, 0, 0, 0 and 0; one collision, in the precision row with the white noise (seed 5), none in the
+others (the target's own collision of the next sentences is gone with 17). On 13-18 the same rows read: precision
+2/10, 2/10, 10/10, 10/10, 10/10 and 10/10; static 1, 0, 1, 0, 0 and 0; circling flying target 1, 0, 1, 0, 0 and 1;
+no collision. PX4's looser
 Hold lets the flying target be blown off its path: in the circling case, seed 3, gusts of up to 7.8 m/s carried it
 1.1 m outside its circle and one of its rotors touched the obstacle (the one collision of the realistic campaign; the
 target's own, with the chaser 0.6 m above it, following). Its mechanism: the Hold's slow velocity integrator
@@ -638,7 +666,7 @@ emulated vehicle before these steps; the ablation table above is the current pro
    pushed off the docking axis in the last decimetres (off: 10/10, 15.46 / 94.91 deg and 10/10, 8.39 / 38.63 deg).
    20 was noisier and docked 9/10 in both cases (a probe, not in the campaign).
 5. **The final glide levels off inside the capture sphere** (`planner.capture_hold_fraction`, 0.45 when this
-   item was measured: at 0.45 eps_p, 9.5 cm, above the docking point instead of at it; 0.55 since 18; a chaser below that height gets a reference that
+   item was measured: at 0.45 eps_p, 9.5 cm, above the docking point instead of at it; 0.55 since 18, 0.75 since 19; a chaser below that height gets a reference that
    climbs back the same way). The latch closes there once the relative velocity is under eps_v. Gliding onto the
    docking point puts the chaser where a few centimetres of position error it cannot see subtend tens of degrees:
    the two vehicles' own sensor biases (3 cm each, `[sitl.sensors]`; the companion's relative position is off by
@@ -708,7 +736,7 @@ emulated vehicle before these steps; the ablation table above is the current pro
    by more than 2 deg with it and without it.
 
 13. **Lateral position weight 30 instead of Table I's 2** (`planner.weights.q` = [30, 30, 5] in
-   `configs/realistic.toml`; this item, unlike 4-12, measured on the current emulated vehicle). With Table I's q a 10
+   `configs/realistic.toml`, [30, 30, 15] since 19; this item, unlike 4-12, measured on the current emulated vehicle). With Table I's q a 10
    cm lateral error costs the planner what a 0.1 rad tilt costs (r = 2), so in gusts it let the target's loose hold
    and the wash carry the chaser 7-14 cm off the docking axis into the capture sphere: over seeds 1-20 of the five
    moderate cases (static, kinematic constant velocity and circling, flying constant velocity and circling) 23 of
@@ -795,8 +823,23 @@ emulated vehicle before these steps; the ablation table above is the current pro
    over 2 deg, at a mean dock time 0.1, 0.8 and 1.1 s longer than 0.45's for the three higher ones; the precision
    case (eps_p 0.05, where the hold is 2.25-3.75 cm) docked 20, 20, 19 and 18 of 20. 0.55 is kept. The reason 0.6 was
    refused before (an adverse sensor bias left outside the sphere: timeouts) predates the docking camera (10).
-   Probes on the emulated flight controller; the campaign rows above, PX4's included, are with it. Ablation rows
-   "capture hold 0.45": the campaign before it.
+   Probes on the emulated flight controller. The ablation rows of 0.45 are gone with 19.
+19. **The capture hold higher again, and a vertical weight of 15** (`planner.capture_hold_fraction` 0.75 instead of
+   0.55, 15.75 cm above the docking point; `planner.weights.q` = [30, 30, 15], Table I's 5 vertically). With the
+   flight controller flying on its estimate the late crossings of 18 came back: over seeds 1-20 of the five
+   moderate cases 2 of 100 trials crossed by more than 2 deg (flying circling seeds 4 and 16, 22.7 and 2.2 deg). In
+   seed 4 (truth log) the target sank in the wash at 0.3 m/s and then rose at 0.4 m/s while it turned on its circle;
+   over the last 1.1 s before the latch the chaser's lateral offset grew from 1.7 to 8.6 cm as the gap closed from
+   27.6 to 6.5 cm at 0.25-0.28 m/s, past the 11.6 cm hold: 8.6 cm at 6.5 cm is 53 deg from the axis. At a hold
+   height h the cone admits h tan 30 deg of lateral error, 6.7 cm at 0.55 eps_p and 9.1 cm at 0.75. Probes over the
+   same 100 trials and the precision case's 20 (camera on, the flight controller on its estimate): 0.55 with q_z 5
+   (the campaign before): 2 over, 100/100 docked, mean dock time 6.29 s, precision 20/20; q_z 15 alone: 2 over
+   (static seed 14, 4.1 deg; flying circling 16, 6.0), 5.93 s, precision 20/20; 0.75 alone: 1 over (flying
+   circling 4, 5.9 deg) and one timeout, 7.03 s, precision 18/20; 0.866 (cos 30 deg, where the cone's and the
+   capture sphere's lateral room are equal, 10.5 cm each): none over, one timeout, 7.63 s, precision 18/20; 0.75 with
+   q_z 15: none over, 100/100 docked, 6.69 s, precision 19/20, which is taken. The vertical weight is measured, not
+   derived: with it the gap above the target is held more tightly, and the higher hold costs less time. Ablation rows
+   "capture hold 0.55 and Table I vertical weight": the pair before it (the rows "Table I lateral weight" keep q_z 15).
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
@@ -831,31 +874,32 @@ probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, b
 8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
 
 Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, flying on its
-estimate, with 13-18): moderate turbulence with the wash on, static 10/10, 0.00 / 0.00 deg (before the switches
+estimate, with 13-19): moderate turbulence with the wash on, static 10/10, 0.00 / 0.00 deg (before the switches
 9/10, 25.75 / 79.16), constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions),
 circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target
 (its companion commands them to its own flight controller) 10/10, 0.00 / 0.00 deg (constant velocity) and 10/10,
-2.27 / 22.72 deg (circling), no collision: the target's own collision of seed 3 is gone with its keep-out (17;
+0.00 / 0.00 deg (circling), no collision: the target's own collision of seed 3 is gone with its keep-out (17;
 without it, ablation row "no target keep-out", contacts again). The moderate goal (>= 95 % docked, no collision,
-<= 2 deg) is missed on the emulated flight controller by one trial: 50/50 docked, no collision, 1 of 50 over 2 deg
-(circling flying target seed 4, PX4's kind of late crossing: the target rising into the chaser in the wash, see the
-plant paragraph). On the flight controller flying on truth (the campaign before it, the plant table's "on truth"
-rows for two of the cases) it was met: 50/50, no trial over 2 deg, the worst 1.29 deg. Light with the wash on:
-static, flying constant velocity and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static 10/10,
-0.00 / 0.00; flying constant velocity 10/10, 2.13 / 12.93 deg (two trials of ten over 2 deg) and flying circling
-10/10, 0.00 / 0.00 deg. With the wash off: light, moderate and severe 10/10 at 0.00 deg. Precision (eps 0.05) 10/10,
-no collision, 8.10 s mean dock time, its cone 3.39 / 17.54 deg (the goal there is docking; at eps_p 0.05 the hold is
-2.75 cm above the docking point). Over seeds 1-20 on the flight controller flying on its estimate (seeds 11-20 a
-probe) 2 of the 100 moderate trials cross the cone by more than 2 deg (flying circling target, seeds 4 and 16: 22.7
-and 2.2 deg), and the precision case docks 20/20 (10.55 s mean dock time over seeds 11-20). On truth (probes) 1 of
-the 100 (static seed 14, 3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the
-last 0.1 s before the latch with the target bobbing in the wash (18); before this page's 14-16 4 of 100 as well,
-three of them its planner's own sideways step (14); with Table I's lateral weight 23 of 100, and 14 of 100 on the
-emulated vehicle before it was measured against PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts). A
-looser relative-velocity noise in the relative track (0.06 m/s) or a chaser filter that trusts the smoother
-telemetry more (0.01 m, 0.01 m/s) was no better (probes), and the glide floor at the height where the lateral
-offset is 20 deg off the axis (tried before, above; PX4's precision landing likewise descends only inside
-PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of 50 over 2 deg and the precision case 5/10.
+<= 2 deg) is met on the emulated flight controller: 50/50 docked, no collision, no trial over 2 deg. Before 19 it
+was missed by one trial (circling flying target seed 4, 22.72 deg: PX4's kind of late crossing, the target rising
+into the chaser in the wash; 19 and the plant paragraph). Light with the wash on: static, flying constant velocity
+and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static 10/10, 0.00 / 0.00; flying constant
+velocity 10/10, 0.08 / 0.78 deg (before 19: 2.13 / 12.93, two trials over 2 deg) and flying circling 10/10, 0.00 /
+0.00 deg. With the wash off: light, moderate and severe 10/10 at 0.00 deg. Mean dock times of the five moderate
+cases 6.14-7.77 s, 6.83 s over the 50 (before 19: 6.01-7.50 s, 6.40 s). Precision (eps 0.05) 10/10, no collision, 10.22 s
+mean dock time (8.10 s before 19), its cone 12.39 / 53.77 deg, 6 of 10 over 2 deg (3 before 19; the goal there is
+docking: at eps_p 0.05 the hold is 3.75 cm above the docking point, where 2 cm of lateral error is 28 deg). Over
+seeds 1-20 (seeds 11-20 probes) none of the 100 moderate trials crosses the cone by more than 2 deg and the precision
+case docks 19/20 (before 19: 2 of 100, flying circling seeds 4 and 16, 22.7 and 2.2 deg; precision 20/20). The
+history of that count on seeds 1-20: on the flight controller flying on truth (probes) 1 of the 100 (static seed 14,
+3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the last 0.1 s before the latch with the target
+bobbing in the wash (18); before this page's 14-16 4 of 100 as well, three of them its planner's own sideways step
+(14); with Table I's lateral weight 23 of 100, and 14 of 100 on the emulated vehicle before it was measured against
+PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts). A looser relative-velocity noise in the relative
+track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better
+(probes), and the glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above;
+PX4's precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of
+50 over 2 deg and the precision case 5/10.
 The precision goal is met on both flight controllers: 10/10 here and
 10/10 on real PX4 with the camera (0 collisions, 10.59 s mean dock time) (table "Realistic world on real PX4: the
 precision case", seeds 1-10).
@@ -891,8 +935,42 @@ unchanged.
 """
 
 
+@dataclass(frozen=True)
+class Carried:
+    """A previous results document's sections and goal rows, for campaigns not rerun (``--carry-from``): PX4
+    campaigns take an hour, and a change that cannot touch one (paper.toml's PX4 rows under a realistic.toml
+    change) need not rerun it. Carried text is marked as such where it appears."""
+
+    source: str
+    commit: str
+    sections: dict[str, list[str]]   # "## " title -> body lines
+    goal_rows: list[list[str]]       # cells of the previous goals table (goal, measured, met, note)
+
+    @classmethod
+    def parse(cls, path: Path) -> "Carried":
+        text = path.read_text()
+        m = re.search(r"Code: commit `([^`]+)`", text)
+        sections: dict[str, list[str]] = {}
+        title: str | None = None
+        for line in text.splitlines():
+            if line.startswith("## "):
+                title = line[3:]
+                sections[title] = []
+            elif title is not None:
+                sections[title].append(line)
+        rows = [[c.strip() for c in line.strip().strip("|").split("|")]
+                for line in sections.get("Goals", []) if line.startswith("| ")]
+        return cls(str(path), m.group(1) if m else "unknown", sections, [r for r in rows[1:] if len(r) == 4])
+
+    def goals(self, present: list[GoalCheck]) -> list[GoalCheck]:
+        """The previous rows no present campaign produced, marked carried."""
+        have = {g.goal for g in present}
+        return [GoalCheck(goal, measured, met == "yes", f"carried from commit `{self.commit}`: campaign not rerun")
+                for goal, measured, met, _ in self.goal_rows if goal not in have]
+
+
 def render(results: dict[str, CampaignResults], bench: dict | None, figures: list[tuple[str, str]],
-           commit: str) -> str:
+           commit: str, carried: Carried | None = None) -> str:
     parts = [
         "# Results: the paper's experiments, reproduced and beaten",
         "",
@@ -918,12 +996,19 @@ def render(results: dict[str, CampaignResults], bench: dict | None, figures: lis
         "",
         "## Goals",
         "",
-        goals_table(check_goals(results, bench)),
+        goals_table(_with_carried(check_goals(results, bench), results, carried)),
     ]
     for entry in CAMPAIGNS:
         res = results.get(entry.key)
         parts += [f"## {entry.title}", ""]
         if res is None:
+            body = None if carried is None else carried.sections.get(entry.title)
+            if body:
+                parts += [f"Carried from the document of commit `{carried.commit}`: not rerun for this commit (its run "
+                          f"folder is absent; `.venv/bin/dock-campaign {entry.toml} --out runs/{entry.key}` reruns "
+                          "it).", ""]
+                parts += _strip_blank([line for line in body if not line.startswith("Carried from the document")])
+                continue
             parts += [f"Not run: `.venv/bin/dock-campaign {entry.toml} --out runs/{entry.key}`.", ""]
             continue
         parts += [f"`{entry.toml}`, outputs of {res.modified}.", ""] + ([entry.note, ""] if entry.note else [])
@@ -986,12 +1071,13 @@ def _px4_available() -> bool:
         return False
 
 
-def write_results(runs: Path, out: Path) -> str:
+def write_results(runs: Path, out: Path, carry_from: Path | None = None) -> str:
     results = {e.key: r for e in CAMPAIGNS if (r := load_results(runs, e)) is not None}
     bench_path = runs / "benchmark.json"
     bench = json.loads(bench_path.read_text()) if bench_path.exists() else None
+    carried = Carried.parse(carry_from) if carry_from is not None else None
     figures = copy_figures(runs, out.parent / "img")
-    text = render(results, bench, figures, _commit())
+    text = render(results, bench, figures, _commit(), carried)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     return text
@@ -1004,11 +1090,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "results.md")
     parser.add_argument("--run", action="store_true", help="rerun every campaign and the benchmark first")
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--carry-from", type=Path, default=None, metavar="RESULTS_MD",
+                        help="for campaigns with no run folder, carry their section and goal rows from this earlier "
+                             "document (marked as carried) instead of 'Not run'")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     if args.run:
         rerun_all(args.runs, args.workers)
-    write_results(args.runs, args.out)
+    write_results(args.runs, args.out, args.carry_from)
     sys.stdout.write(f"wrote {args.out}\n")
     return 0
 

@@ -74,3 +74,31 @@ def test_mismatch_goal_pools_the_new_planner_cases_and_fails_on_one_cone_crossin
     assert not old_goal.met and old_goal.measured.startswith("9/10 docked")
     goals = {g.goal: g for g in check_goals(results(2.5), None)}
     assert not goals["mismatch, new planner: >= 95 % docked, 0 collisions, peak cone violation <= 2 deg"].met
+
+
+def test_a_campaign_not_rerun_carries_its_section_and_goal_rows_from_the_previous_document(tmp_path):
+    from experiments.results_doc import Carried, render
+
+    px4 = next(e for e in CAMPAIGNS if e.key == "px4")
+    previous = tmp_path / "results.md"
+    previous.write_text(
+        "# Results\n\nCode: commit `abc1234`. 10 seeded trials\n\n## Goals\n\n"
+        "| goal (from the issues) | measured | met | note |\n|---|---|---|---|\n"
+        "| static target on PX4: 10/10 docked | 10/10 docked | yes |  |\n"
+        "| static target: 10/10 docked | 10/10 docked | yes |  |\n\n"
+        f"## {px4.title}\n\n`configs/campaigns/px4.toml`, outputs of then.\n\n| case | docked |\n|---|---|\n"
+        "| static target, PX4 | 10/10 |\n\n## Deviations from the paper's settings\n\nold text\n")
+    carried = Carried.parse(previous)
+    assert carried.commit == "abc1234"
+    text = render({}, None, [], "def5678", carried)
+    section = text.split(f"## {px4.title}\n", 1)[1].split("\n## ", 1)[0]
+    assert "Carried from the document of commit `abc1234`: not rerun for this commit" in section
+    assert "| static target, PX4 | 10/10 |" in section
+    goals = text.split("## Goals\n", 1)[1].split("\n## ", 1)[0]
+    assert "| static target on PX4: 10/10 docked | 10/10 docked | yes | carried from commit `abc1234`" in goals
+    # a campaign the previous document has no section for is still named with the command that makes it
+    assert "Not run: `.venv/bin/dock-campaign configs/campaigns/px4_held.toml --out runs/px4_held`" in text
+    # the document's own text (deviations) is this code's, never the previous one's
+    assert "old text" not in text
+    # without a previous document nothing is carried
+    assert "Carried from" not in render({}, None, [], "def5678")
