@@ -901,24 +901,26 @@ track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.0
 PX4's precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of
 50 over 2 deg and the precision case 5/10.
 The precision goal is met on both flight controllers: 10/10 here and
-10/10 on real PX4 with the camera (0 collisions, 10.59 s mean dock time) (table "Realistic world on real PX4: the
-precision case", seeds 1-10).
+10/10 on real PX4 with the camera (0 collisions, 10.94 s mean dock time; 10.59 s before 19) (table "Realistic world
+on real PX4: the precision case", seeds 1-10).
 Real PX4 in the moderate world (table "Realistic world on real PX4", seeds 1-10, both vehicles, with the docking
 camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; this
-page's code, 13-18; the PX4 rows do not use the emulated flight controller): static 10/10, 0.88 / 8.80 deg, the
-flying constant-velocity target 10/10, 0.50 / 4.98 deg, the flying circling target 10/10, 0.00 / 0.00 deg, 0
-collisions: 30/30 docked and 2 of 30 over 2 deg. The PX4 moderate goal is missed by those two trials. The run before
-on the same planner (13-18) also had 2 of 30, on other seeds (flying constant velocity seed 4, 2.56 deg; flying
-circling seed 9, 5.56 deg): 4 of 60 over the two runs. All four are the last half second with the target on PX4's
-Hold in the wash and the chaser 5-11 cm off its axis: static seed 9 here, 10 cm above the docking point and 8 cm
-off it with the target rising at 0.27 m/s (8.8 deg); constant velocity seed 9, 15 cm up and 10.5 cm off at the
-latch (5.0 deg); in the run before, constant velocity seed 4 rose at 0.36 m/s into a chaser 5.4 cm off its axis
-(latched at 8.4 cm, 2.6 deg) and circling seed 9 lurched 0.28 m/s sideways at 15 cm (5.6 deg, then back inside;
-captured 0.6 s later). Without the camera: PX4 10/10, 4.38 / 29.48 deg (3 of 10 over 2 deg), no collision (the run
-before: one timeout, and the latched pair of seed 10 sank 1.2 s after its capture until the target's body touched
-the ground, 2 collisions), the emulated flight controller 10/10, 2.07 / 12.47 deg (2 of 10). PX4 trials are not
-bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and 0, 1
-and 0 of 10 over 2 deg (static, flying constant velocity, flying circling).
+page's code, 13-19; the PX4 rows do not use the emulated flight controller): static 10/10, 0.23 / 2.26 deg, the
+flying constant-velocity target 10/10, 0.80 / 8.02 deg, the flying circling target 10/10, 7.75 / 73.99 deg: 30/30
+docked, 4 of 30 over 2 deg, and one trial with 2 collision episodes. The PX4 moderate goal is missed, and by more
+than on the planner before 19 (its last run: 2 of 30 over, static seed 9 8.8 deg and constant velocity seed 9 5.0
+deg, no collision; the run before it 2 of 30 on other seeds). The collisions are circling seed 9 (a trial with
+four go-arounds): the chaser, 40 cm above the target and 11 cm off its axis, followed it down as it sank at 0.45
+m/s, and kept descending (0.7-0.8 m/s, the plans' own estimate) when the target reversed and rose at 0.4-0.5
+m/s; they closed at 0.9 m/s and a rotor, then the bodies, touched (t = 34.32 and 34.34 s); the capture came 4.3 s
+later. The other three: static seed 9 (2.3 deg) and constant velocity seed 9 (8.0 deg) in the last half second
+before the latch, as before 19, and circling seed 1 (3.5 deg). Whether the vertical weight of 19 (q_z 15), which
+follows the target's vertical motion more tightly, is what dives on PX4's looser Hold is not yet measured. Without
+the camera: PX4 9/10 (seed 5 timed out), 6.66 / 24.16 deg (3 of 10 over 2 deg), and the latched pair of seed 10
+sank after its capture until the target's body touched the ground (1 collision, as in an earlier run); the emulated
+flight controller 9/10 (seed 1 timed out), 1.47 / 7.81 deg (2 of 10). PX4 trials are not bit-reproducible (several
+processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and 0, 1 and 0 of 10 over 2 deg
+(static, flying constant velocity, flying circling); this one 1, 1 and 2.
 PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
@@ -988,10 +990,12 @@ def render(results: dict[str, CampaignResults], bench: dict | None, figures: lis
         *COMMANDS,
         "```",
         "",
-        "or all of it at once: `.venv/bin/dock-results --run` (about 22 minutes on 2 cores for the emulated "
-        "campaigns, plus about an hour for the four PX4 campaigns, whose trials run one at a time on real PX4 SITL "
-        "processes; skipped without a PX4 build; measured this session, on a machine that ran the same campaigns 1.7x "
-        "faster the week before).",
+        "or all of it at once: `.venv/bin/dock-results --run`. Measured on 2026-12-22 on 2 cores, a slow day: the "
+        "emulated campaigns 41 minutes (the realistic ones 31, with a unit-test run beside the first 11; the paper's "
+        "10), the PX4 ones, whose trials run one at a time on real PX4 SITL processes, 25 (realistic_px4), 5 "
+        "(precision) and 9 (px4_held) minutes; px4 took about 25 minutes on a faster day. Skipped without a PX4 build. "
+        "`--carry-from docs/results.md` keeps the sections and goal rows of campaigns whose run folder is absent, "
+        "marked as carried.",
         "Output folders (`runs/`) are git-ignored; only this file and the figures under `docs/img/` are committed.",
         "",
         "## Goals",
