@@ -914,8 +914,10 @@ four go-arounds): the chaser, 40 cm above the target and 11 cm off its axis, fol
 m/s, and kept descending (0.7-0.8 m/s, the plans' own estimate) when the target reversed and rose at 0.4-0.5
 m/s; they closed at 0.9 m/s and a rotor, then the bodies, touched (t = 34.32 and 34.34 s); the capture came 4.3 s
 later. The other three: static seed 9 (2.3 deg) and constant velocity seed 9 (8.0 deg) in the last half second
-before the latch, as before 19, and circling seed 1 (3.5 deg). Whether the vertical weight of 19 (q_z 15), which
-follows the target's vertical motion more tightly, is what dives on PX4's looser Hold is not yet measured. Without
+before the latch, as before 19, and circling seed 1 (3.5 deg). With Table I's vertical weight instead (q_z 5, the hold of
+19 kept; a probe on the same three cases and seeds) PX4 docked 30/30 with no collision and 5 of 30 over 2 deg (static
+seed 9, 42.0 deg; constant velocity seeds 6 and 9, 32.7 and 8.8; circling seeds 1 and 8, 3.3 and 45.6): on PX4
+neither weight clears the late crossings, and one run of each does not tell the two apart. Without
 the camera: PX4 9/10 (seed 5 timed out), 6.66 / 24.16 deg (3 of 10 over 2 deg), and the latched pair of seed 10
 sank after its capture until the target's body touched the ground (1 collision, as in an earlier run); the emulated
 flight controller 9/10 (seed 1 timed out), 1.47 / 7.81 deg (2 of 10). PX4 trials are not bit-reproducible (several
