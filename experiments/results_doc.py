@@ -838,7 +838,7 @@ emulated vehicle before these steps; the ablation table above is the current pro
    circling 4, 5.9 deg) and one timeout, 7.03 s, precision 18/20; 0.866 (cos 30 deg, where the cone's and the
    capture sphere's lateral room are equal, 10.5 cm each): none over, one timeout, 7.63 s, precision 18/20; 0.75 with
    q_z 15: none over, 100/100 docked, 6.69 s, precision 19/20, which is taken. The vertical weight is measured, not
-   derived: with it the gap above the target is held more tightly, and the higher hold costs less time. Ablation rows
+   derived (why it shortens the docking with the higher hold was not looked into). Ablation rows
    "capture hold 0.55 and Table I vertical weight": the pair before it (the rows "Table I lateral weight" keep q_z 15).
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
@@ -945,7 +945,6 @@ class Carried:
     campaigns take an hour, and a change that cannot touch one (paper.toml's PX4 rows under a realistic.toml
     change) need not rerun it. Carried text is marked as such where it appears."""
 
-    source: str
     commit: str
     sections: dict[str, list[str]]   # "## " title -> body lines
     goal_rows: list[list[str]]       # cells of the previous goals table (goal, measured, met, note)
@@ -964,7 +963,7 @@ class Carried:
                 sections[title].append(line)
         rows = [[c.strip() for c in line.strip().strip("|").split("|")]
                 for line in sections.get("Goals", []) if line.startswith("| ")]
-        return cls(str(path), m.group(1) if m else "unknown", sections, [r for r in rows[1:] if len(r) == 4])
+        return cls(m.group(1) if m else "unknown", sections, [r for r in rows[1:] if len(r) == 4])
 
     def goals(self, present: list[GoalCheck]) -> list[GoalCheck]:
         """The previous rows no present campaign produced, marked carried."""

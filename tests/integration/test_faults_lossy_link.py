@@ -4,8 +4,8 @@ MAVLink link (multi-process, speed factor 1, so the 50 ms are 50 ms of vehicle t
     dock-sitl --(chaser offboard link)--> FaultProxy --> dock-offboard      (dock-target talks to the SITL directly)
 
 Outcome from SITL truth: its capture and collision EVENT lines. Needs >= 9 of 10 seeds docked, no collision in any.
-The seeds run two stacks at a time: at speed factor 1 a stack waits on the clock most of the time (about half a core
-here), and the ten seeds one after another were the longest test in CI (about 2 minutes).
+The seeds run two stacks at a time: at speed factor 1 a stack waits on the clock most of the time (the whole
+integration run averaged 0.92 of 2 cores), and the ten seeds one after another were the longest test in CI (about 2 minutes).
 """
 
 from __future__ import annotations
