@@ -184,6 +184,11 @@ class EstimatorConfig(_Strict):
     # estimate is carried forward by it through the planner's model under the commands in force, and the target's
     # prediction starts this much later (estimation/latency.py). 0 = off (plan from the reported state)
     telemetry_latency_s: float = Field(default=0.0, ge=0, le=0.5)
+    # time from a position sample to the first command of the plan made on it acting on the vehicle, s: the wait
+    # for the next sample (the companion streams the plan in force before it replans) and the replan itself. The
+    # plan starts that much later, from the estimate carried there under the commands in force (the vehicle flies
+    # them meanwhile), against the target's prediction there. 0 = off (the plan starts at the sample)
+    command_latency_s: float = Field(default=0.0, ge=0, le=0.5)
     # time constant of the online thrust-scale (hover-thrust) estimate, s; 0 = off: thrust commands mapped with
     # the config's max_thrust_per_mass as they are (estimation/hover_thrust.py)
     hover_thrust_tau_s: float = Field(default=0.0, ge=0)

@@ -3,7 +3,9 @@
 Same World, commanders and endpoint code as the UDP runtime; only the transport and the clock differ. A client
 (the campaign runner's offboard side, a test) writes real MAVLink frames with ``link(name).write(bytes)`` and reads
 the vehicle's frames with ``link(name).read()``. Bytes written before ``advance`` are handled at the start of the
-first chunk; telemetry produced during ``advance`` is waiting in ``read()`` afterwards. Seeded runs repeat exactly.
+first chunk (the chaser's, with ``[sitl.wire] lockstep_command_delay_s``, of the first chunk that long after they were
+written: its companion's compute time, which real time spends and lockstep does not); telemetry produced during
+``advance`` is waiting in ``read()`` afterwards. Seeded runs repeat exactly.
 """
 
 from __future__ import annotations
@@ -36,7 +38,11 @@ class LockstepSitl:
         if self.run_dir is not None:
             self.run_dir.mkdir(parents=True, exist_ok=True)
         self.world = World(cfg, seed, run_dir=self.run_dir)
-        self._pipes = {name: BytePipe(name) for name in VEHICLE_NAMES}
+        # the chaser companion's command path as real time has it (runtime_config.py ``lockstep_command_delay_s``)
+        delay = self.wire.lockstep_command_delay_s
+        self._pipes = {name: BytePipe(name, clock=lambda: self.stack.time_s,
+                                      uplink_delay_s=delay if name == "chaser" else 0.0)
+                       for name in VEHICLE_NAMES}
         links = {
             name: [LinkSpec("offboard", pipe.sitl_end, dict(self.wire.offboard_streams_hz), self.wire.signing_secret)]
             for name, pipe in self._pipes.items()

@@ -37,6 +37,7 @@ def test_cli_overrides_win_and_none_means_not_given():
         ({"offboard_streams_hz": {"NOT_A_MESSAGE": 5}}, "offboard_streams_hz"),
         ({"gcs_remote_port": 70000}, "gcs_remote_port"),
         ({"chunk_steps": 0}, "chunk_steps"),
+        ({"lockstep_command_delay_s": -0.01}, "lockstep_command_delay_s"),
         ({"ports": 1}, "ports"),
     ],
 )

@@ -260,3 +260,24 @@ def test_a_refused_offboard_request_is_acked_twice_as_px4_does_accepted_then_tem
         sim.advance(0.01)
         acks = [m.result for m in c.read() if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_DO_SET_MODE]
         assert acks == [M.MAV_RESULT_ACCEPTED]
+
+
+def test_a_lockstep_command_delay_holds_the_companions_frames_back_by_that_much_sim_time():
+    # [sitl.wire] lockstep_command_delay_s: the companion's compute time, which real time spends before its
+    # commands go out and lockstep (its clock stopped while it computes) would not
+    delayed = load_sitl_config(CONFIG, {"sitl": {"wire": {"lockstep_command_delay_s": 0.03}}})
+    with LockstepSitl(delayed, 1) as sim:
+        c = PipeClient(sim, "chaser", 1)
+        c.read()
+        c.send(c._out.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0))
+        sim.advance(0.025)
+        assert not any(m.get_type() == "COMMAND_ACK" for m in c.read())   # still "being computed"
+        sim.advance(0.01)
+        acks = [m for m in c.read() if m.get_type() == "COMMAND_ACK"]
+        assert acks and acks[-1].result == M.MAV_RESULT_ACCEPTED
+    with LockstepSitl(load_sitl_config(CONFIG), 1) as sim:   # the paper's profile: handled at once
+        c = PipeClient(sim, "chaser", 1)
+        c.read()
+        c.send(c._out.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0))
+        sim.advance(0.005)
+        assert any(m.get_type() == "COMMAND_ACK" for m in c.read())

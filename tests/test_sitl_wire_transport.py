@@ -85,6 +85,29 @@ def test_pipe_carries_bytes_both_ways_in_order():
     assert pipe.client_end.read() == b""
 
 
+def test_pipe_with_an_uplink_delay_hands_the_clients_bytes_over_that_long_after_they_were_written():
+    now = [10.0]
+    pipe = BytePipe("chaser", clock=lambda: now[0], uplink_delay_s=0.03)
+    pipe.client_end.write(b"ab")
+    now[0] = 10.01
+    pipe.client_end.write(b"cd")
+    now[0] = 10.025
+    assert pipe.sitl_end.receive() == []          # a lockstep companion's setpoint still "being computed"
+    now[0] = 10.03
+    assert [r.data for r in pipe.sitl_end.receive()] == [b"ab"]
+    now[0] = 10.05
+    assert [r.data for r in pipe.sitl_end.receive()] == [b"cd"]
+    pipe.sitl_end.send(b"telemetry")              # the downlink is not delayed
+    assert pipe.client_end.read() == b"telemetry"
+
+
+def test_pipe_uplink_delay_needs_a_clock_and_a_nonnegative_delay():
+    with pytest.raises(ValueError, match="uplink_delay_s"):
+        BytePipe("chaser", uplink_delay_s=0.03)
+    with pytest.raises(ValueError, match="uplink_delay_s"):
+        BytePipe("chaser", clock=lambda: 0.0, uplink_delay_s=-0.01)
+
+
 def test_scheduler_keeps_exact_rates_on_a_coarse_poll_grid():
     s = StreamScheduler({0: 1.0, 30: 100.0, 32: 50.0})
     counts = {0: 0, 30: 0, 32: 0}

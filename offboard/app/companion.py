@@ -371,18 +371,19 @@ class ChaserCompanion:
         return bool(np.all(p >= np.asarray(m.geofence_min)) and np.all(p <= np.asarray(m.geofence_max)))
 
     # ---- planning and commanding ---------------------------------------------------------------------------
-    def _target_prediction(self, t: float, phase: MissionPhase) -> TargetPrediction:
+    def _target_prediction(self, t: float, phase: MissionPhase, lead: float = 0.0) -> TargetPrediction:
+        """The target over the horizon of a plan that starts ``lead`` after the sample at t."""
         n, dt = self.cfg.planner.horizon, self.cfg.planner.dt
         if phase is MissionPhase.ABORT:
             # Target state is not trusted: hold the standoff point over its last estimate, no motion assumed.
             p, _ = self.target_filter.state()
             positions = np.repeat((p + self._target_offset(t)[0])[None, :], n + 1, axis=0)
-            return TargetPrediction(t, dt, positions, np.zeros_like(positions))
+            return TargetPrediction(t + lead, dt, positions, np.zeros_like(positions))
         # the target's samples are as old as the chaser's (same telemetry): its prediction starts at the present
         lag = self.cfg.estimator.telemetry_latency_s
-        positions, velocities = self.target_filter.predict_trajectory(t + lag, dt, n)
+        positions, velocities = self.target_filter.predict_trajectory(t + lag + lead, dt, n)
         dp, dv = self._target_offset(t)
-        return TargetPrediction(t, dt, positions + dp, velocities + dv)
+        return TargetPrediction(t + lead, dt, positions + dp, velocities + dv)
 
     def _replan(self, t: float, phase: MissionPhase) -> None:
         roll, pitch = self._tilt()
@@ -394,10 +395,11 @@ class ChaserCompanion:
             a_T=self.thrust_lag.a_T,
             w=self.planner_disturbance.value(self.chaser_filter.disturbance),
         )
-        estimate = self._delay_compensated(t, estimate)
+        lead = self.cfg.estimator.command_latency_s
+        estimate = self._delay_compensated(t, estimate, lead)
         start = time.perf_counter()
         try:
-            plan = self.planner.plan(estimate, self._target_prediction(t, phase), _PLANNER_PHASE[phase])
+            plan = self.planner.plan(estimate, self._target_prediction(t, phase, lead), _PLANNER_PHASE[phase])
         except PlannerInputError as exc:
             # Non-finite estimate: no command from it. The vehicle keeps the last plan or, after
             # COM_OF_LOSS_T without setpoints, its own failsafe.
@@ -440,18 +442,21 @@ class ChaserCompanion:
             states_p=plan.states[:, :3],
         )
 
-    def _delay_compensated(self, t: float, estimate: ChaserEstimate) -> ChaserEstimate:
-        """The estimate carried over the telemetry latency (``estimator.telemetry_latency_s``) under the current
-        plan's commands; unchanged when that is 0, before the first plan, or if the estimate is not finite (the
+    def _delay_compensated(self, t: float, estimate: ChaserEstimate, lead: float = 0.0) -> ChaserEstimate:
+        """The estimate carried over the telemetry latency (``estimator.telemetry_latency_s``) and on by ``lead``
+        past the present (``estimator.command_latency_s``: the new plan's commands act only then) under the current
+        plan's commands; unchanged when both are 0, before the first plan, or if the estimate is not finite (the
         planner refuses it)."""
         lag = self.cfg.estimator.telemetry_latency_s
-        if lag <= 0.0 or self.plan is None:
+        if (lag <= 0.0 and lead <= 0.0) or self.plan is None:
             return estimate
         try:
             x = estimate.as_state()
         except PlannerInputError:
             return estimate
         x = advance_state(self.planner.model, x, self.plan.command_at, t - lag, lag)
+        if lead > 0.0:
+            x = advance_state(self.planner.model, x, self.plan.command_at, t, lead, keep_thrust=False)
         return ChaserEstimate(p=x[0:3], v=x[3:6], roll=float(x[6]), pitch=float(x[7]), a_T=float(x[8]), w=x[9:12])
 
     def _send_setpoint(self, t: float, rx_wall: float) -> None:

@@ -24,9 +24,10 @@ CommandAt = Callable[[float], tuple[float, float, float]]
 
 
 def advance_state(model: ReducedModel, x: np.ndarray, command_at: CommandAt, t_state: float, latency_s: float,
-                  max_step_s: float = 0.01) -> np.ndarray:
+                  max_step_s: float = 0.01, keep_thrust: bool = True) -> np.ndarray:
     """The 12-state ``x`` (valid at ``t_state``) propagated to ``t_state + latency_s`` under ``command_at(t)``
-    (RK4 steps of at most ``max_step_s``); the thrust state ``x[8]`` is kept as given."""
+    (RK4 steps of at most ``max_step_s``); the thrust state ``x[8]`` is kept as given unless ``keep_thrust`` is
+    False (a state carried past the present: the thrust lag runs on over that part too)."""
     x = np.asarray(x, dtype=float)
     if latency_s <= 0.0:
         return x.copy()
@@ -36,5 +37,6 @@ def advance_state(model: ReducedModel, x: np.ndarray, command_at: CommandAt, t_s
     for i in range(n):
         u = np.asarray(command_at(t_state + (i + 0.5) * h), dtype=float)
         out = model.rk4_step(out, u, h)
-    out[8] = x[8]
+    if keep_thrust:
+        out[8] = x[8]
     return out

@@ -13,7 +13,7 @@ import logging
 import socket
 from collections import deque
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Callable, Protocol
 
 log = logging.getLogger(__name__)
 
@@ -110,14 +110,37 @@ class UdpTransport:
 
 
 class BytePipe:
-    """Two in-memory byte queues: the SITL's end (a Transport) and the client's end (``write`` / ``read``)."""
+    """Two in-memory byte queues: the SITL's end (a Transport) and the client's end (``write`` / ``read``).
 
-    def __init__(self, name: str) -> None:
+    With ``clock`` and ``uplink_delay_s`` > 0 the client's bytes reach the SITL that long (on ``clock``) after they
+    were written: the time a real companion spends between a sample and the commands it answers with, which a
+    lockstep client, whose clock stops while it computes, does not spend (``[sitl.wire] lockstep_command_delay_s``).
+    """
+
+    def __init__(self, name: str, clock: Callable[[], float] | None = None, uplink_delay_s: float = 0.0) -> None:
+        if not uplink_delay_s >= 0.0 or (uplink_delay_s > 0.0 and clock is None):
+            raise ValueError(f"BytePipe {name}: uplink_delay_s {uplink_delay_s} needs a clock and must be >= 0")
         self.name = name
         self._to_sitl: deque[bytes] = deque()
         self._to_client: deque[bytes] = deque()
+        self._clock = clock
+        self.uplink_delay_s = float(uplink_delay_s)
+        self._delayed: deque[tuple[float, bytes]] = deque()   # (due time, bytes), in order of writing
         self.sitl_end = _PipeSitlEnd(self)
         self.client_end = PipeClientEnd(self)
+
+    def _from_client(self, data: bytes) -> None:
+        if self.uplink_delay_s > 0.0:
+            self._delayed.append((self._clock() + self.uplink_delay_s, data))  # type: ignore[misc]
+        else:
+            self._to_sitl.append(data)
+
+    def _release_due(self) -> None:
+        if not self._delayed:
+            return
+        now = self._clock() + 1e-9  # type: ignore[misc]
+        while self._delayed and self._delayed[0][0] <= now:
+            self._to_sitl.append(self._delayed.popleft()[1])
 
 
 class PipeClientEnd:
@@ -128,7 +151,7 @@ class PipeClientEnd:
 
     def write(self, data: bytes) -> None:
         if data:
-            self._pipe._to_sitl.append(bytes(data))
+            self._pipe._from_client(bytes(data))
 
     def read(self) -> bytes:
         q = self._pipe._to_client
@@ -144,6 +167,7 @@ class _PipeSitlEnd:
         self._pipe = pipe
 
     def receive(self) -> list[Received]:
+        self._pipe._release_due()
         q = self._pipe._to_sitl
         if not q:
             return []
