@@ -840,6 +840,29 @@ emulated vehicle before these steps; the ablation table above is the current pro
    q_z 15: none over, 100/100 docked, 6.69 s, precision 19/20, which is taken. The vertical weight is measured, not
    derived (why it shortens the docking with the higher hold was not looked into). Ablation rows
    "capture hold 0.55 and Table I vertical weight": the pair before it (the rows "Table I lateral weight" keep q_z 15).
+20. **The plan starts where its first command acts, and a lateral weight of 10** (`estimator.command_latency_s`
+   0.05; `planner.weights.q` = [10, 10, 15] on the cone's knots instead of 30 laterally). Until now a lockstep
+   companion's commands acted the moment it had them: its clock stops while it replans. In real time the replan
+   passes first (29-30 ms median, 43-45 ms p95 in the realistic_px4 trials here), and the companion streams the plan
+   in force on each 50 Hz sample before it replans, so a new plan's first command reaches the vehicle 20 ms + the
+   replan after the sample it was made on (on PX4 it shows in the attitude setpoint 65-75 ms after the sample, which
+   PX4 logs at 20 Hz). The lockstep now spends that time (`[sitl.wire] lockstep_command_delay_s` 0.03, the plant
+   paragraph), and on it the planner of 19 crossed the cone again. On PX4 the trials that crossed had an attitude
+   setpoint swinging +-25 deg from one plan to the next (static seed 9 of the q_z 5 probe: rms 16 deg over the 1.1 s
+   before its peak; 1.7-3.7 deg over the whole cone phase in 24 of the 30 camera trials of realistic_px4, 4.6-8.5 in
+   the other six, seeds 6 and 9 of each case, which hold three of its four crossings): each plan answering the last one's command too late.
+   The companion now carries its estimate on to where the plan's first command acts, under the commands the vehicle
+   flies meanwhile (the thrust lag run on over that part), and predicts the target there (`companion.py`
+   `_delay_compensated`, `_target_prediction`). And the lateral weight of 13, chosen on a lockstep without the
+   delay, is lowered. Seeds 1-20 of the five moderate cases (100 trials) and precision (20), probes (in them the
+   target's link was delayed too; the product delays only the chaser's): the planner of 19 on the old lockstep 0 of
+   100 over 2 deg, precision 19/20; with the delay 13 over, 99/100 docked, precision 15/20 and a collision; with the
+   lead 6 over, 100/100, precision 18/20; with the lead and lateral weights 5 / 10 / 15 / 30: 8 / 3 / 4 / 6 over,
+   precision 17 / 19 / 16 / 18 of 20; lateral 30 with an input-rate cost (`r_rate` 5, 5, 0.05) 7 over, 17/20. A
+   target prediction whose height returns as a critically damped hold's would (2 rad/s, PX4's MPC_Z_P 1 and
+   MPC_Z_VEL_P_ACC 4) was tried first against PX4's rebounding Hold and left out: 2 of 100 against 0 on the old
+   lockstep, 6 of 30 on PX4 against 4 and 5 in the two runs before it. Ablation rows "no command-latency lead" and
+   "lateral weight 30"; plant rows "commands act at once (no compute time)".
 
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
@@ -874,28 +897,30 @@ probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, b
 8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
 
 Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, flying on its
-estimate, with 13-19): moderate turbulence with the wash on, static 10/10, 0.00 / 0.00 deg (before the switches
-9/10, 25.75 / 79.16), constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions),
-circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target
-(its companion commands them to its own flight controller) 10/10, 0.00 / 0.00 deg (constant velocity) and 10/10,
-0.00 / 0.00 deg (circling), no collision: the target's own collision of seed 3 is gone with its keep-out (17;
-without it, ablation row "no target keep-out", contacts again). The moderate goal (>= 95 % docked, no collision,
-<= 2 deg) is met on the emulated flight controller: 50/50 docked, no collision, no trial over 2 deg. Before 19 it
-was missed by one trial (circling flying target seed 4, 22.72 deg: PX4's kind of late crossing, the target rising
-into the chaser in the wash; 19 and the plant paragraph). Light with the wash on: static, flying constant velocity
-and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static 10/10, 0.00 / 0.00; flying constant
-velocity 10/10, 0.08 / 0.78 deg (before 19: 2.13 / 12.93, two trials over 2 deg) and flying circling 10/10, 0.00 /
-0.00 deg. With the wash off: light, moderate and severe 10/10 at 0.00 deg. Mean dock times of the five moderate
-cases 6.14-7.77 s, 6.83 s over the 50 (before 19: 6.01-7.50 s, 6.40 s). Precision (eps 0.05) 10/10, no collision, 10.22 s
-mean dock time (8.10 s before 19), its cone 12.39 / 53.77 deg, 6 of 10 over 2 deg (3 before 19; the goal there is
-docking: at eps_p 0.05 the hold is 3.75 cm above the docking point, where 2 cm of lateral error is 28 deg). Over
-seeds 1-20 (seeds 11-20 probes) none of the 100 moderate trials crosses the cone by more than 2 deg and the precision
-case docks 19/20 (before 19: 2 of 100, flying circling seeds 4 and 16, 22.7 and 2.2 deg; precision 20/20). The
-history of that count on seeds 1-20: on the flight controller flying on truth (probes) 1 of the 100 (static seed 14,
+estimate, with the chaser companion's compute time spent in the lockstep, with 13-20): moderate turbulence with the
+wash on, static 10/10, 0.64 / 6.42 deg (before the switches 9/10, 25.75 / 79.16), constant velocity 10/10, 0.00 /
+0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 /
+99.24, 3 collisions); the same paths flown by a flying target (its companion commands them to its own flight
+controller) 10/10, 0.72 / 7.18 deg (constant velocity) and 10/10, 1.68 / 15.20 deg (circling), no collision: the
+target's own collision of seed 3 is gone with its keep-out (17; without it, ablation row "no target keep-out",
+contacts again). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is missed on the emulated flight
+controller by three trials: 50/50 docked, no collision, 3 of 50 over 2 deg (static seed 1, 6.4 deg; flying constant
+velocity seed 1, 7.2; flying circling seed 4, 15.2). On the lockstep whose commands acted at once (before 20) it
+was met, 0 of 50 (and 0 of 100 over seeds 1-20): that lockstep was easier than real time by the companion's compute
+time, and its 0 was an upper bound. Light with the wash on: static, flying constant velocity and flying circling
+10/10, 0.00 / 0.00 deg. Severe with the wash on: static 10/10, 1.62 / 9.38 deg (seeds 1 and 10 over 2 deg); flying
+constant velocity 10/10, 0.69 / 4.83 (seed 6) and flying circling 10/10, 0.16 / 0.90 deg (before 20: 0.00, 0.08 /
+0.78 and 0.00). With the wash off: light, moderate and severe 10/10 at 0.00 deg. Mean dock time of the five moderate
+cases 7.18 s over the 50 (6.83 s before 20). Precision (eps 0.05) 9/10 (seed 7 timed out), 9.86 s mean dock time,
+6 of 10 over 2 deg, and in seed 4 a rotor of each vehicle touched 5.2 s before the capture (1 collision; before 20
+10/10, 10.22 s, 6 of 10 over 2 deg, no collision; the goal there is docking: at eps_p 0.05 the hold is 3.75 cm above
+the docking point, where 2 cm of lateral error is 28 deg). The history of the moderate count over seeds 1-20 (probes,
+each on the lockstep of its day): on the flight controller flying on truth 1 of the 100 (static seed 14,
 3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the last 0.1 s before the latch with the target
 bobbing in the wash (18); before this page's 14-16 4 of 100 as well, three of them its planner's own sideways step
 (14); with Table I's lateral weight 23 of 100, and 14 of 100 on the emulated vehicle before it was measured against
-PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts). A looser relative-velocity noise in the relative
+PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts); with 19 0 of 100; with the compute time spent, 13 of
+100 for the planner of 19 and 3 of 100 with 20. A looser relative-velocity noise in the relative
 track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better
 (probes), and the glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above;
 PX4's precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of
@@ -905,24 +930,23 @@ The precision goal is met on both flight controllers: 10/10 here and
 on real PX4: the precision case", seeds 1-10).
 Real PX4 in the moderate world (table "Realistic world on real PX4", seeds 1-10, both vehicles, with the docking
 camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; this
-page's code, 13-19; the PX4 rows do not use the emulated flight controller): static 10/10, 0.23 / 2.26 deg, the
-flying constant-velocity target 10/10, 0.80 / 8.02 deg, the flying circling target 10/10, 7.75 / 73.99 deg: 30/30
-docked, 4 of 30 over 2 deg, and one trial with 2 collision episodes. The PX4 moderate goal is missed, and by more
-than on the planner before 19 (its last run: 2 of 30 over, static seed 9 8.8 deg and constant velocity seed 9 5.0
-deg, no collision; the run before it 2 of 30 on other seeds). The collisions are circling seed 9 (a trial with
-four go-arounds): the chaser, 40 cm above the target and 11 cm off its axis, followed it down as it sank at 0.45
-m/s, and kept descending (0.7-0.8 m/s, the plans' own estimate) when the target reversed and rose at 0.4-0.5
-m/s; they closed at 0.9 m/s and a rotor, then the bodies, touched (t = 34.32 and 34.34 s); the capture came 4.3 s
-later. The other three: static seed 9 (2.3 deg) and constant velocity seed 9 (8.0 deg) in the last half second
-before the latch, as before 19, and circling seed 1 (3.5 deg). With Table I's vertical weight instead (q_z 5, the hold of
-19 kept; a probe on the same three cases and seeds) PX4 docked 30/30 with no collision and 5 of 30 over 2 deg (static
-seed 9, 42.0 deg; constant velocity seeds 6 and 9, 32.7 and 8.8; circling seeds 1 and 8, 3.3 and 45.6): on PX4
-neither weight clears the late crossings, and one run of each does not tell the two apart. Without
-the camera: PX4 9/10 (seed 5 timed out), 6.66 / 24.16 deg (3 of 10 over 2 deg), and the latched pair of seed 10
-sank after its capture until the target's body touched the ground (1 collision, as in an earlier run); the emulated
-flight controller 9/10 (seed 1 timed out), 1.47 / 7.81 deg (2 of 10). PX4 trials are not bit-reproducible (several
-processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and 0, 1 and 0 of 10 over 2 deg
-(static, flying constant velocity, flying circling); this one 1, 1 and 2.
+page's code, 13-20; the PX4 rows do not use the emulated flight controller, and PX4 spends the companion's compute
+time for real): static 10/10, 0.87 / 8.48 deg, the flying constant-velocity target 10/10, 1.19 / 11.87 deg, the
+flying circling target 10/10, 13.93 / 113.15 deg: 30/30 docked, no collision, 6 of 30 over 2 deg (static seed 9;
+constant velocity seed 9; circling seeds 4, 6, 8 and 9, 18.1, 4.1, 4.0 and 113.2 deg). The PX4 moderate goal is
+missed. Before 20: 30/30, 4 of 30 over 2 deg and one trial (circling seed 9) with 2 collision episodes, where the
+chaser, 40 cm above the target and 11 cm off its axis, followed it down as it sank at 0.45 m/s and kept descending
+(0.7-0.8 m/s) when it reversed and rose at 0.4-0.5 m/s. 20 halved the plan-to-plan swing of PX4's attitude setpoint
+(mean step between 20 Hz log samples over the cone phase, the 30 camera trials: 2.81 -> 1.75 deg; rms 3.34 -> 3.03
+deg) and the collisions are gone in this run, but not the crossings: seed 9 crosses in all three cases, as in the run
+before 20 (its gusts), and one run of 30 cannot tell 4 from 6. With Table I's vertical
+weight instead (q_z 5, the planner of 19 otherwise; a probe on the same three cases and seeds) PX4 docked 30/30 with
+no collision and 5 of 30 over 2 deg; with a height-hold target prediction (20) 6 of 30. Without
+the camera: PX4 9/10 (seed 5 timed out), 5.11 / 22.26 deg (4 of 10 over 2 deg), and the latched pair of seed 10
+sank after its capture until the target's body touched the ground (1 collision, as in the two runs before); the
+emulated flight controller 9/10 (seed 1 timed out), 2.73 / 12.50 deg (3 of 10). PX4 trials are not bit-reproducible (several
+processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, 0, 1 and 0, and 1, 1 and 2 of 10
+over 2 deg (static, flying constant velocity, flying circling); this one 1, 1 and 4.
 PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m

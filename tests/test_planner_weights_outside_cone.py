@@ -57,7 +57,7 @@ def test_without_outside_weights_the_planner_is_unchanged():
 
 def test_the_realistic_profile_transfers_on_table_i_weights_and_approaches_on_its_own():
     w = load_offboard_config(CONFIGS / "realistic.toml").planner.weights
-    assert w.q == [10.0, 10.0, 15.0] and w.q_outside_cone == [2.0, 2.0, 5.0]
+    assert w.q == [30.0, 30.0, 15.0] and w.q_outside_cone == [2.0, 2.0, 5.0]
     assert load_offboard_config(CONFIGS / "paper.toml").planner.weights.q_outside_cone is None
 
 
