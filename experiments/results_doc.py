@@ -561,7 +561,10 @@ static case's maximum is lower and the constant-velocity case worse; without the
 hover-thrust estimate (9) both cases are about as good; without the velocity-bias state (12) both are better here
 (and the same over seeds 1-20). Each difference is one or two trials, and over seeds 1-20 about one trial in ten of
 every variant crosses the cone by more than 2 deg; they are kept on for the reasons given and not claimed as gains.
-On this page's planner (with 19; the table above) four rows still differ on these seeds: without the docking
+The ablation table is the run of commit `6887a06` (carried with the document of `708350b`): it ran on the lockstep whose commands acted at once
+(the plant paragraph), and was not rerun on the one that spends the compute time (its last two rows, "command-latency
+lead and lateral weight 10", are in the campaign file and have not been run; the probes are at the end of
+"Deviations"). On this page's planner (with 19; the table above) four rows still differ on these seeds: without the docking
 camera (10) 9/10, 1.47 / 7.81 deg and 10/10, 2.65 / 17.62 deg; with Table I's lateral weight (13) 10/10, 2.65 /
 11.14 and 10/10, 0.39 / 3.94 deg; without the target keep-out (17) 43 and 2 collision episodes (moderate, severe);
 the planner before them all 10/10, 28.25 / 90.01 deg with 2 collisions and 10/10, 47.07 / 107.83 deg with 8. Every
@@ -632,8 +635,26 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   none over 2 deg; circling flying target 6.54 and 7.50 s, none and 1 of 10 over 2 deg. That one (seed 4, 22.7 deg) is PX4's kind of crossing,
   seen on the emulated vehicle for the first time on these seeds: after a go-around, the target sank in the wash at
   0.3 m/s and then rose at 0.39 m/s into a chaser 8 cm off its axis, 6 cm above the docking point (19 answers
-  it). With 19 (the table above): precision 9/10 on truth, 9.64 s, 4 of 10 over 2 deg, against 10/10, 10.22 s and 6
-  of 10 on the estimate; static 6.57 and 6.77 s, circling flying target 7.66 and 7.77 s, none over 2 deg either way.
+  it). With 19, on the lockstep that spends the compute time (the table above): precision 8/10 on truth (a rotor
+  contact in seed 3), 9.55 s, 2 of 10 over 2 deg, against 9/10, 11.36 s and 5 of 10 on the estimate; static 6.98
+  and 7.44 s, 1 of 10 over either way; circling flying target 9.17 and 7.87 s, 2 of 10 over either way (on the
+  lockstep whose commands acted at once: precision 9/10, 9.64 s, 4 of 10 on truth against 10/10, 10.22 s, 6 of 10;
+  none over in the other two).
+- *The companion's compute time.* A lockstep trial steps the physics one telemetry period (20 ms), then the
+  companions, on a clock that stops while they compute: the chaser's commands acted the moment it had them. In real
+  time (the multi-process runs, PX4) the replan passes first (Clarabel solves: 29-30 ms median, 43-45 ms p95 in the
+  `realistic_px4` trials here), and the vehicle flies the old command meanwhile. `[sitl.wire]
+  lockstep_command_delay_s` (0.03 s in `configs/realistic.toml`, 0 in `paper.toml`) now holds the chaser
+  companion's frames back by that much simulated time in the lockstep (`sitl/wire/transport.py` `BytePipe`; the
+  target's companion computes in well under a millisecond and is not delayed; the multi-process runs ignore it).
+  Seeds 1-20 of the five moderate cases and precision (120 trials, a probe with the target's link delayed too), the
+  planner of 19: 0 of 100 over 2 deg and 100/100 docked without the delay, 13 of 100 and 99/100 with it; precision
+  19/20 -> 15/20 with a collision. In the campaign (seeds 1-10, rows "commands act at once" against campaign
+  "realistic"): with the commands acting at once precision 10/10, 10.22 s, 6 of 10 over 2 deg; static 10/10, 6.77 s
+  and circling flying target 10/10, 7.77 s, none over; with the compute time spent 9/10, 11.36 s, 5 of 10; 10/10,
+  7.44 s, 1 of 10 (seed 3, 59.9 deg); 10/10, 7.87 s, 2 of 10 (seeds 3 and 10). The "at once" rows reproduce the
+  campaign of commit `6887a06` trial for trial. Our emulator had been easier than PX4 by the companion's compute time, and the
+  moderate goal's 0 of 50 on it was an upper bound.
 
 Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
 the steps were made; probes on the same campaign file): the precision case docks 1/10 before both, 3/10 with the
@@ -645,11 +666,15 @@ precision trials, first 3 s of each mission; with the lateral weight of 13 the c
 it at 0.23 here and 0.29 on PX4). At moderate the two steps moved the cone counts by a trial or two
 either way (static 1, 0, 3 and 1 of 10 trials over 2 deg: before both, white noise, stiff Hold, both; circling
 flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is on this page's
-current planner (13-19), with the loop rates as the third step and the flight controller on its estimate as the
-fourth (the first three rows keep it): before the three, white noise, stiff Hold, 1 kHz loops, on truth, all:
-precision 7/10, 8/10, 10/10, 10/10, 9/10 and 10/10 docked; static 1, 0, 0, 0, 0 and 0 of 10 over 2 deg; circling
-flying target 1, 0, 0, 0, 0 and 0; one collision, in the precision row with the white noise (seed 5), none in the
-others (the target's own collision of the next sentences is gone with 17). On 13-18 the same rows read: precision
+current planner (13-19) and on the lockstep that spends the chaser companion's compute time (its last three rows
+undo that), with the loop rates as the third step and the flight controller on its estimate as the fourth (the
+first three rows keep it): before the three, white noise, stiff Hold, 1 kHz loops, on truth, all: precision 2/10,
+3/10, 4/10, 9/10, 8/10 and 9/10 docked; static 7, 2, 8, 0, 1 and 1 of 10 over 2 deg; circling flying target 5, 2,
+4, 1, 2 and 2; collisions 3, 5 and 4 in the first three precision rows, 2 in the static row before the three and 1
+in the precision row on truth. With the compute time spent every step toward PX4 weighs more than it did. On the
+lockstep whose commands acted at once (the run of `6887a06`) the same rows read: precision 7/10, 8/10, 10/10,
+10/10, 9/10 and 10/10; static 1, 0, 0, 0, 0 and 0; circling flying target 1, 0, 0, 0, 0 and 0; one collision, in
+the precision row with the white noise (seed 5; the target's own collision of the next sentences is gone with 17). On 13-18 the same rows read: precision
 2/10, 2/10, 10/10, 10/10, 10/10 and 10/10; static 1, 0, 1, 0, 0 and 0; circling flying target 1, 0, 1, 0, 0 and 1;
 no collision. PX4's looser
 Hold lets the flying target be blown off its path: in the circling case, seed 3, gusts of up to 7.8 m/s carried it
@@ -840,30 +865,6 @@ emulated vehicle before these steps; the ablation table above is the current pro
    q_z 15: none over, 100/100 docked, 6.69 s, precision 19/20, which is taken. The vertical weight is measured, not
    derived (why it shortens the docking with the higher hold was not looked into). Ablation rows
    "capture hold 0.55 and Table I vertical weight": the pair before it (the rows "Table I lateral weight" keep q_z 15).
-20. **The plan starts where its first command acts, and a lateral weight of 10** (`estimator.command_latency_s`
-   0.05; `planner.weights.q` = [10, 10, 15] on the cone's knots instead of 30 laterally). Until now a lockstep
-   companion's commands acted the moment it had them: its clock stops while it replans. In real time the replan
-   passes first (29-30 ms median, 43-45 ms p95 in the realistic_px4 trials here), and the companion streams the plan
-   in force on each 50 Hz sample before it replans, so a new plan's first command reaches the vehicle 20 ms + the
-   replan after the sample it was made on (on PX4 it shows in the attitude setpoint 65-75 ms after the sample, which
-   PX4 logs at 20 Hz). The lockstep now spends that time (`[sitl.wire] lockstep_command_delay_s` 0.03, the plant
-   paragraph), and on it the planner of 19 crossed the cone again. On PX4 the trials that crossed had an attitude
-   setpoint swinging +-25 deg from one plan to the next (static seed 9 of the q_z 5 probe: rms 16 deg over the 1.1 s
-   before its peak; 1.7-3.7 deg over the whole cone phase in 24 of the 30 camera trials of realistic_px4, 4.6-8.5 in
-   the other six, seeds 6 and 9 of each case, which hold three of its four crossings): each plan answering the last one's command too late.
-   The companion now carries its estimate on to where the plan's first command acts, under the commands the vehicle
-   flies meanwhile (the thrust lag run on over that part), and predicts the target there (`companion.py`
-   `_delay_compensated`, `_target_prediction`). And the lateral weight of 13, chosen on a lockstep without the
-   delay, is lowered. Seeds 1-20 of the five moderate cases (100 trials) and precision (20), probes (in them the
-   target's link was delayed too; the product delays only the chaser's): the planner of 19 on the old lockstep 0 of
-   100 over 2 deg, precision 19/20; with the delay 13 over, 99/100 docked, precision 15/20 and a collision; with the
-   lead 6 over, 100/100, precision 18/20; with the lead and lateral weights 5 / 10 / 15 / 30: 8 / 3 / 4 / 6 over,
-   precision 17 / 19 / 16 / 18 of 20; lateral 30 with an input-rate cost (`r_rate` 5, 5, 0.05) 7 over, 17/20. A
-   target prediction whose height returns as a critically damped hold's would (2 rad/s, PX4's MPC_Z_P 1 and
-   MPC_Z_VEL_P_ACC 4) was tried first against PX4's rebounding Hold and left out: 2 of 100 against 0 on the old
-   lockstep, 6 of 30 on PX4 against 4 and 5 in the two runs before it. Ablation rows "no command-latency lead" and
-   "lateral weight 30"; plant rows "commands act at once (no compute time)".
-
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
 (static) but 10/10, 8.42 / 50.44 deg (constant velocity) in a probe on the same seeds: no net gain. Also tried and
@@ -894,59 +895,83 @@ deg median in the last 3 s). A target prediction whose vertical velocity fades o
 moderate 7 of 20 over 2 deg. Holding at 0.7 or 0.85 eps_p: 1/10 and 0/10; at 0 or 0.2: 3/10 and 2/10; 60 s
 instead of 20 s: 5/10. Planning with a cone 5 or 10 deg narrower than the docking cone (constraint tightening; a
 probe): 4 and 5 of the 60 over 2 deg, the worst 11.7 and 6.7 deg against 14.3, but on the two flying moving targets
-8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20.
+8 of 40 at 5 deg as without (one timeout, 41 deg), and precision 1/20. Planning from where the plan's first command
+acts (`estimator.command_latency_s` 0.05: the estimate carried on under the commands in force, the target predicted
+there; the companion streams the plan in force on each 50 Hz sample and replans after it, so a new plan's first
+command reaches the vehicle 20 ms + the replan after its sample) with a lateral weight of 10, on the lockstep that
+spends the compute time (the plant paragraph): over seeds 1-20 of the five moderate cases (100 trials) and precision
+(20), probes with the target's link delayed too, the planner of 19 left 13 of 100 over 2 deg and docked precision
+15/20 with a collision; with the lead 6 and 18/20; with the lead and lateral weights 5 / 10 / 15 / 30 8 / 3 / 4 / 6
+over, precision 17 / 19 / 16 / 18; with the lead, 30 and an input-rate cost (`r_rate` 5, 5, 0.05) 7, 17/20. The
+campaign with the lead and 10 (seeds 1-10, a run replaced by this page's) read moderate 50/50, 3 of 50 over 2 deg,
+precision 9/10 with a rotor contact. On real PX4 it halved the plan-to-plan swing of PX4's attitude setpoint (mean
+step between 20 Hz log samples over the cone phase of the 30 camera trials: 2.81 -> 1.75 deg) but left 6 of 30 over
+2 deg (4 in the run without it; seed 9 in all three cases both times), and the PX4 precision case docked 10/10 with
+17 rotor contacts in 7 of its trials and a mean dock time of 24.7 s, against none and 10.9 s without; with the lead
+and lateral 30 (a probe, stopped after 3 trials) 13 contacts in those 3. Left off: the PX4 reference is worse with
+it. A target prediction whose height returns as a critically damped hold's would (2 rad/s: PX4's MPC_Z_P 1 and
+MPC_Z_VEL_P_ACC 4), against PX4's rebounding Hold: seeds 1-20 on the lockstep without the delay 2 of 100 over against
+0; on PX4 6 of 30 against 4 and 5 in the two runs before it (removed).
 
 Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, flying on its
-estimate, with the chaser companion's compute time spent in the lockstep, with 13-20): moderate turbulence with the
-wash on, static 10/10, 0.64 / 6.42 deg (before the switches 9/10, 25.75 / 79.16), constant velocity 10/10, 0.00 /
-0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 /
+estimate, with the chaser companion's compute time spent in the lockstep, with 13-19): moderate turbulence with the
+wash on, static 10/10, 5.99 / 59.86 deg (before the switches 9/10, 25.75 / 79.16), constant velocity 10/10, 2.60 /
+25.98 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 /
 99.24, 3 collisions); the same paths flown by a flying target (its companion commands them to its own flight
-controller) 10/10, 0.72 / 7.18 deg (constant velocity) and 10/10, 1.68 / 15.20 deg (circling), no collision: the
+controller) 10/10, 2.78 / 18.45 deg (constant velocity) and 10/10, 3.90 / 33.66 deg (circling), no collision: the
 target's own collision of seed 3 is gone with its keep-out (17; without it, ablation row "no target keep-out",
 contacts again). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is missed on the emulated flight
-controller by three trials: 50/50 docked, no collision, 3 of 50 over 2 deg (static seed 1, 6.4 deg; flying constant
-velocity seed 1, 7.2; flying circling seed 4, 15.2). On the lockstep whose commands acted at once (before 20) it
-was met, 0 of 50 (and 0 of 100 over seeds 1-20): that lockstep was easier than real time by the companion's compute
-time, and its 0 was an upper bound. Light with the wash on: static, flying constant velocity and flying circling
-10/10, 0.00 / 0.00 deg. Severe with the wash on: static 10/10, 1.62 / 9.38 deg (seeds 1 and 10 over 2 deg); flying
-constant velocity 10/10, 0.69 / 4.83 (seed 6) and flying circling 10/10, 0.16 / 0.90 deg (before 20: 0.00, 0.08 /
-0.78 and 0.00). With the wash off: light, moderate and severe 10/10 at 0.00 deg. Mean dock time of the five moderate
-cases 7.18 s over the 50 (6.83 s before 20). Precision (eps 0.05) 9/10 (seed 7 timed out), 9.86 s mean dock time,
-6 of 10 over 2 deg, and in seed 4 a rotor of each vehicle touched 5.2 s before the capture (1 collision; before 20
-10/10, 10.22 s, 6 of 10 over 2 deg, no collision; the goal there is docking: at eps_p 0.05 the hold is 3.75 cm above
-the docking point, where 2 cm of lateral error is 28 deg). The history of the moderate count over seeds 1-20 (probes,
-each on the lockstep of its day): on the flight controller flying on truth 1 of the 100 (static seed 14,
+controller: 50/50 docked, no collision, 6 of 50 over 2 deg (seed 3 in four of the five cases, 18.5-59.9 deg; flying
+constant velocity seed 1, 8.5; flying circling seed 10, 5.4). On the lockstep whose commands acted at once it was
+met, 0 of 50 (and 0 of 100 over seeds 1-20; rows "commands act at once" in the plant table): that lockstep was
+easier than real time by the companion's compute time, and its 0 was an upper bound. Light with the wash on:
+static, flying constant velocity and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static 9/10,
+13.02 / 90.43 deg, and in seed 5 the chaser's body met a rotor of the target in the last approach (27 contact
+episodes in 0.55 s; no capture); flying constant velocity 10/10, 4.30 / 30.29 and flying circling 10/10, 6.24 /
+30.81 deg: 9 of 30 over 2 deg (with the commands acting at once 30/30, the worst 0.78 deg). With the wash off:
+light, moderate and severe 10/10 at 0.00 deg. Mean dock time of the five moderate cases 7.51 s over the 50 (6.83 s
+with the commands acting at once). Precision (eps 0.05) 9/10 (seed 6 timed out), 11.36 s mean dock time, 5 of 10
+over 2 deg, no collision (at once: 10/10, 10.22 s, 6 of 10; the goal there is docking: at eps_p 0.05 the hold is
+3.75 cm above the docking point, where 2 cm of lateral error is 28 deg). The history of the moderate count over
+seeds 1-20 (probes, each on the lockstep of its day): on the flight controller flying on truth 1 of the 100 (static seed 14,
 3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the last 0.1 s before the latch with the target
 bobbing in the wash (18); before this page's 14-16 4 of 100 as well, three of them its planner's own sideways step
 (14); with Table I's lateral weight 23 of 100, and 14 of 100 on the emulated vehicle before it was measured against
 PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts); with 19 0 of 100; with the compute time spent, 13 of
-100 for the planner of 19 and 3 of 100 with 20. A looser relative-velocity noise in the relative
+100 for the planner of 19, and 3 of 100 with the command-latency lead and lateral weight 10 (left off: worse on PX4). A looser relative-velocity noise in the relative
 track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better
 (probes), and the glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above;
 PX4's precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of
 50 over 2 deg and the precision case 5/10.
-The precision goal is met on both flight controllers: 10/10 here and
+The precision goal (>= 90 % docked) is met on both flight controllers: 9/10 here and
 10/10 on real PX4 with the camera (0 collisions, 10.94 s mean dock time; 10.59 s before 19) (table "Realistic world
-on real PX4: the precision case", seeds 1-10).
+on real PX4: the precision case", seeds 1-10, the run of commit `6887a06`).
 Real PX4 in the moderate world (table "Realistic world on real PX4", seeds 1-10, both vehicles, with the docking
-camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; this
-page's code, 13-20; the PX4 rows do not use the emulated flight controller, and PX4 spends the companion's compute
-time for real): static 10/10, 0.87 / 8.48 deg, the flying constant-velocity target 10/10, 1.19 / 11.87 deg, the
-flying circling target 10/10, 13.93 / 113.15 deg: 30/30 docked, no collision, 6 of 30 over 2 deg (static seed 9;
-constant velocity seed 9; circling seeds 4, 6, 8 and 9, 18.1, 4.1, 4.0 and 113.2 deg). The PX4 moderate goal is
-missed. Before 20: 30/30, 4 of 30 over 2 deg and one trial (circling seed 9) with 2 collision episodes, where the
-chaser, 40 cm above the target and 11 cm off its axis, followed it down as it sank at 0.45 m/s and kept descending
-(0.7-0.8 m/s) when it reversed and rose at 0.4-0.5 m/s. 20 halved the plan-to-plan swing of PX4's attitude setpoint
-(mean step between 20 Hz log samples over the cone phase, the 30 camera trials: 2.81 -> 1.75 deg; rms 3.34 -> 3.03
-deg) and the collisions are gone in this run, but not the crossings: seed 9 crosses in all three cases, as in the run
-before 20 (its gusts), and one run of 30 cannot tell 4 from 6. With Table I's vertical
-weight instead (q_z 5, the planner of 19 otherwise; a probe on the same three cases and seeds) PX4 docked 30/30 with
-no collision and 5 of 30 over 2 deg; with a height-hold target prediction (20) 6 of 30. Without
-the camera: PX4 9/10 (seed 5 timed out), 5.11 / 22.26 deg (4 of 10 over 2 deg), and the latched pair of seed 10
-sank after its capture until the target's body touched the ground (1 collision, as in the two runs before); the
-emulated flight controller 9/10 (seed 1 timed out), 2.73 / 12.50 deg (3 of 10). PX4 trials are not bit-reproducible (several
-processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, 0, 1 and 0, and 1, 1 and 2 of 10
-over 2 deg (static, flying constant velocity, flying circling); this one 1, 1 and 4.
+camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; the
+planner of 13-19; the PX4 rows do not use the emulated flight controller or the lockstep, and spend the companion's
+compute time for real; the run of commit `6887a06`, whose PX4 path this page's code does not change): static 10/10,
+0.23 / 2.26 deg, the flying constant-velocity target 10/10, 0.80 / 8.02 deg, the flying circling target 10/10, 7.75
+/ 73.99 deg: 30/30 docked, 4 of 30 over 2 deg, and one trial with 2 collision episodes. The PX4 moderate goal is
+missed. The collisions are circling seed 9 (a trial with four go-arounds): the chaser, 40 cm above the target and 11
+cm off its axis, followed it down as it sank at 0.45 m/s, and kept descending (0.7-0.8 m/s, the plans' own
+estimate) when the target reversed and rose at 0.4-0.5 m/s; they closed at 0.9 m/s and a rotor, then the bodies,
+touched (t = 34.32 and 34.34 s); the capture came 4.3 s later. The other three: static seed 9 (2.3 deg) and
+constant velocity seed 9 (8.0 deg) in the last half second before the latch, and circling seed 1 (3.5 deg). In
+these trials PX4's attitude setpoint swings from one plan to the next: over the cone phase its rms is 1.7-3.7 deg
+in 24 of the 30 camera trials and 4.6-8.5 deg in the other six (seeds 6 and 9 of each case, which hold three of the
+four crossings); in static seed 9 of the q_z 5 probe below, 42 deg, it swung +-25 deg plan to plan for a second (rms
+16 deg), PX4's attitude following 0.11 s behind. On the lockstep that spends the companion's compute time the same
+planner crosses too (the plant paragraph): the crossings on PX4 are, at least in part, the 50 ms between a sample
+and its plan's first command. With Table I's vertical weight instead (q_z 5; a probe on the same three cases and
+seeds) PX4 docked 30/30 with no collision and 5 of 30 over 2 deg (static seed 9, 42.0 deg; constant velocity seeds 6
+and 9, 32.7 and 8.8; circling seeds 1 and 8, 3.3 and 45.6); with the command-latency lead and lateral weight 10 (left
+off, above) 6 of 30 and no collision. Without the camera: PX4 9/10 (seed 5 timed out), 6.66 / 24.16 deg (3 of 10
+over 2 deg), and the latched pair of seed 10 sank after its capture until the target's body touched the ground (1
+collision, as in an earlier run). The campaign's emulated row (no camera) is from the same run, on the lockstep
+before it spent the compute time: 9/10 (seed 1 timed out), 1.47 / 7.81 deg (2 of 10); with the compute time spent
+(the run with the lead, so not this planner) it read 9/10, 2.73 / 12.50 (3 of 10). PX4 trials are not
+bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and 0, 1
+and 0 of 10 over 2 deg (static, flying constant velocity, flying circling); this one 1, 1 and 2.
 PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
@@ -989,11 +1014,21 @@ class Carried:
                 for line in sections.get("Goals", []) if line.startswith("| ")]
         return cls(m.group(1) if m else "unknown", sections, [r for r in rows[1:] if len(r) == 4])
 
+    def source(self, carried_text: str) -> str:
+        """The commit a carried row or section was measured at: the one it names if it was carried already (a
+        second carry keeps where the numbers came from), else this document's."""
+        m = re.search(r"carried from (?:the document of )?commit `([^`]+)`", carried_text, re.IGNORECASE)
+        return m.group(1) if m else self.commit
+
+    def section_source(self, title: str) -> str:
+        return self.source(" ".join(line for line in self.sections.get(title, [])
+                                    if line.startswith("Carried from the document")))
+
     def goals(self, present: list[GoalCheck]) -> list[GoalCheck]:
         """The previous rows no present campaign produced, marked carried."""
         have = {g.goal for g in present}
-        return [GoalCheck(goal, measured, met == "yes", f"carried from commit `{self.commit}`: campaign not rerun")
-                for goal, measured, met, _ in self.goal_rows if goal not in have]
+        return [GoalCheck(goal, measured, met == "yes", f"carried from commit `{self.source(note)}`: campaign not rerun")
+                for goal, measured, met, note in self.goal_rows if goal not in have]
 
 
 def render(results: dict[str, CampaignResults], bench: dict | None, figures: list[tuple[str, str]],
@@ -1033,7 +1068,8 @@ def render(results: dict[str, CampaignResults], bench: dict | None, figures: lis
         if res is None:
             body = None if carried is None else carried.sections.get(entry.title)
             if body:
-                parts += [f"Carried from the document of commit `{carried.commit}`: not rerun for this commit (its run "
+                parts += [f"Carried from the document of commit `{carried.section_source(entry.title)}`: not rerun "
+                          f"for this commit (its run "
                           f"folder is absent; `.venv/bin/dock-campaign {entry.toml} --out runs/{entry.key}` reruns "
                           "it).", ""]
                 parts += _strip_blank([line for line in body if not line.startswith("Carried from the document")])

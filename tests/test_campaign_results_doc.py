@@ -102,3 +102,22 @@ def test_a_campaign_not_rerun_carries_its_section_and_goal_rows_from_the_previou
     assert "old text" not in text
     # without a previous document nothing is carried
     assert "Carried from" not in render({}, None, [], "def5678")
+
+
+def test_carrying_a_carried_campaign_again_keeps_the_commit_its_numbers_came_from(tmp_path):
+    from experiments.results_doc import Carried, render
+
+    px4 = next(e for e in CAMPAIGNS if e.key == "px4")
+    first = tmp_path / "first.md"
+    first.write_text(render({}, None, [], "abc1234", None).replace(
+        f"## {px4.title}\n\nNot run:", f"## {px4.title}\n\n| case | docked |\n|---|---|\n| static target, PX4 | 10/10 |\n\nx"))
+    first.write_text(first.read_text().replace("## Goals\n\n", "## Goals\n\n| goal | measured | met | note |\n"
+                                                "|---|---|---|---|\n| static target on PX4: 10/10 docked | 10/10 "
+                                                "docked | yes |  |\n", 1))
+    second = tmp_path / "second.md"
+    second.write_text(render({}, None, [], "def5678", Carried.parse(first)))
+    third = render({}, None, [], "0a0a0a0", Carried.parse(second))
+    section = third.split(f"## {px4.title}\n", 1)[1].split("\n## ", 1)[0]
+    assert "Carried from the document of commit `abc1234`" in section and "def5678" not in section
+    goals = third.split("## Goals\n", 1)[1].split("\n## ", 1)[0]
+    assert "carried from commit `abc1234`: campaign not rerun" in goals and "def5678" not in goals
