@@ -642,7 +642,7 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   none over in the other two).
 - *The companion's compute time.* A lockstep trial steps the physics one telemetry period (20 ms), then the
   companions, on a clock that stops while they compute: the chaser's commands acted the moment it had them. In real
-  time (the multi-process runs, PX4) the replan passes first (Clarabel solves: 29-30 ms median, 43-45 ms p95 in the
+  time (the multi-process runs, PX4) the replan passes first (set-up and Clarabel solves: 29-30 ms median, 43-45 ms p95 in the
   `realistic_px4` trials here), and the vehicle flies the old command meanwhile. `[sitl.wire]
   lockstep_command_delay_s` (0.03 s in `configs/realistic.toml`, 0 in `paper.toml`) now holds the chaser
   companion's frames back by that much simulated time in the lockstep (`sitl/wire/transport.py` `BytePipe`; the
@@ -961,8 +961,8 @@ these trials PX4's attitude setpoint swings from one plan to the next: over the 
 in 24 of the 30 camera trials and 4.6-8.5 deg in the other six (seeds 6 and 9 of each case, which hold three of the
 four crossings); in static seed 9 of the q_z 5 probe below, 42 deg, it swung +-25 deg plan to plan for a second (rms
 16 deg), PX4's attitude following 0.11 s behind. On the lockstep that spends the companion's compute time the same
-planner crosses too (the plant paragraph): the crossings on PX4 are, at least in part, the 50 ms between a sample
-and its plan's first command. With Table I's vertical weight instead (q_z 5; a probe on the same three cases and
+planner crosses too (the plant paragraph), which suggests, without showing it, that the time between a sample and
+its plan's first command (65-75 ms on PX4 in the two trials whose ULogs I read this way) is part of it. With Table I's vertical weight instead (q_z 5; a probe on the same three cases and
 seeds) PX4 docked 30/30 with no collision and 5 of 30 over 2 deg (static seed 9, 42.0 deg; constant velocity seeds 6
 and 9, 32.7 and 8.8; circling seeds 1 and 8, 3.3 and 45.6); with the command-latency lead and lateral weight 10 (left
 off, above) 6 of 30 and no collision. Without the camera: PX4 9/10 (seed 5 timed out), 6.66 / 24.16 deg (3 of 10

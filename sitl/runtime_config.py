@@ -58,7 +58,7 @@ class SitlWireConfig(BaseModel):
     # Physics steps per socket poll / telemetry tick: 5 ms at 1 kHz keeps 100 Hz ATTITUDE exact.
     chunk_steps: int = Field(default=5, ge=1, le=50)
     # Lockstep only: the chaser companion's frames reach the vehicle this long after it wrote them, s. In real time
-    # the companion spends its replan (Clarabel solves; 29 ms median in the PX4 trials here) between a sample and the
+    # the companion spends its replan (29-30 ms median in the realistic_px4 trials here) between a sample and the
     # setpoints it answers with, and the vehicle flies the old command meanwhile; a lockstep companion's clock stops
     # while it computes, so without this its commands act the moment it has them. The target's companion computes
     # in well under a millisecond: its link is not delayed. 0 = off (the paper's profile).

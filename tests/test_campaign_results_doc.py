@@ -76,18 +76,23 @@ def test_mismatch_goal_pools_the_new_planner_cases_and_fails_on_one_cone_crossin
     assert not goals["mismatch, new planner: >= 95 % docked, 0 collisions, peak cone violation <= 2 deg"].met
 
 
+def _previous_document(path, px4_title: str, extra_goal_rows: str = ""):
+    """A results document of commit abc1234 with one PX4 goal row (and ``extra_goal_rows``) and a PX4 section."""
+    path.write_text(
+        "# Results\n\nCode: commit `abc1234`. 10 seeded trials\n\n## Goals\n\n"
+        "| goal (from the issues) | measured | met | note |\n|---|---|---|---|\n"
+        "| static target on PX4: 10/10 docked | 10/10 docked | yes |  |\n" + extra_goal_rows + "\n"
+        f"## {px4_title}\n\n`configs/campaigns/px4.toml`, outputs of then.\n\n| case | docked |\n|---|---|\n"
+        "| static target, PX4 | 10/10 |\n\n## Deviations from the paper's settings\n\nold text\n")
+    return path
+
+
 def test_a_campaign_not_rerun_carries_its_section_and_goal_rows_from_the_previous_document(tmp_path):
     from experiments.results_doc import Carried, render
 
     px4 = next(e for e in CAMPAIGNS if e.key == "px4")
-    previous = tmp_path / "results.md"
-    previous.write_text(
-        "# Results\n\nCode: commit `abc1234`. 10 seeded trials\n\n## Goals\n\n"
-        "| goal (from the issues) | measured | met | note |\n|---|---|---|---|\n"
-        "| static target on PX4: 10/10 docked | 10/10 docked | yes |  |\n"
-        "| static target: 10/10 docked | 10/10 docked | yes |  |\n\n"
-        f"## {px4.title}\n\n`configs/campaigns/px4.toml`, outputs of then.\n\n| case | docked |\n|---|---|\n"
-        "| static target, PX4 | 10/10 |\n\n## Deviations from the paper's settings\n\nold text\n")
+    previous = _previous_document(tmp_path / "results.md", px4.title,
+                                  "| static target: 10/10 docked | 10/10 docked | yes |  |\n")
     carried = Carried.parse(previous)
     assert carried.commit == "abc1234"
     text = render({}, None, [], "def5678", carried)
@@ -108,12 +113,7 @@ def test_carrying_a_carried_campaign_again_keeps_the_commit_its_numbers_came_fro
     from experiments.results_doc import Carried, render
 
     px4 = next(e for e in CAMPAIGNS if e.key == "px4")
-    first = tmp_path / "first.md"
-    first.write_text(render({}, None, [], "abc1234", None).replace(
-        f"## {px4.title}\n\nNot run:", f"## {px4.title}\n\n| case | docked |\n|---|---|\n| static target, PX4 | 10/10 |\n\nx"))
-    first.write_text(first.read_text().replace("## Goals\n\n", "## Goals\n\n| goal | measured | met | note |\n"
-                                                "|---|---|---|---|\n| static target on PX4: 10/10 docked | 10/10 "
-                                                "docked | yes |  |\n", 1))
+    first = _previous_document(tmp_path / "first.md", px4.title)
     second = tmp_path / "second.md"
     second.write_text(render({}, None, [], "def5678", Carried.parse(first)))
     third = render({}, None, [], "0a0a0a0", Carried.parse(second))
