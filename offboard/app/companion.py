@@ -278,8 +278,9 @@ class ChaserCompanion:
         if self.plan is not None:
             self._send_setpoint(t, rx_wall)
         if self.plan is None or t - self._last_plan_t >= self.cfg.mission.replan_period_s - 1e-6:
-            self._replan(t, phase)
-            if self.stats.counters.setpoints_sent == 0 and self.plan is not None:
+            replanned = self._replan(t, phase)
+            if self.plan is not None and (self.stats.counters.setpoints_sent == 0
+                                          or (replanned and self.cfg.mission.command_after_replan)):
                 self._send_setpoint(t, rx_wall)
 
     # ---- estimation helpers --------------------------------------------------------------------------------
@@ -385,7 +386,8 @@ class ChaserCompanion:
         dp, dv = self._target_offset(t)
         return TargetPrediction(t + lead, dt, positions + dp, velocities + dv)
 
-    def _replan(self, t: float, phase: MissionPhase) -> None:
+    def _replan(self, t: float, phase: MissionPhase) -> bool:
+        """Plan from the estimate at ``t``; False when the planner refused its input (the old plan stays)."""
         roll, pitch = self._tilt()
         estimate = ChaserEstimate(
             p=self.chaser_filter.position,
@@ -405,7 +407,7 @@ class ChaserCompanion:
             # COM_OF_LOSS_T without setpoints, its own failsafe.
             self.stats.counters.planner_errors += 1
             log.error("planner refused its input: %s", exc)
-            return
+            return False
         elapsed = time.perf_counter() - start
         target_p, target_v = self.target_filter.state()
         self.stats.replan_s.append(elapsed)
@@ -441,6 +443,7 @@ class ChaserCompanion:
             u0=plan.inputs[0],
             states_p=plan.states[:, :3],
         )
+        return True
 
     def _delay_compensated(self, t: float, estimate: ChaserEstimate, lead: float = 0.0) -> ChaserEstimate:
         """The estimate carried over the telemetry latency (``estimator.telemetry_latency_s``) and on by ``lead``
