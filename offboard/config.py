@@ -235,8 +235,9 @@ class MissionConfig(_Strict):
     # Send the new plan's first command as soon as the replan is done, not with the next position sample: a real
     # companion's replan takes tens of ms (29-30 ms median here), and waiting for the next sample adds one telemetry
     # period (20 ms) to the time from a sample to the plan made on it acting. Off in paper.toml, whose lockstep
-    # reproduction is the paper's (commands there act the instant they are made).
-    command_after_replan: bool = True
+    # reproduction is the paper's (commands there act the instant they are made). Off by default: on the realistic
+    # profile it measured no better (configs/realistic.toml [mission]).
+    command_after_replan: bool = False
     offboard_request_period_s: float = Field(gt=0)
     capture_text: str = Field(min_length=1)  # STATUSTEXT fragment the vehicle sends when the latch closes
     geofence_min: Vec3 = Field(default_factory=lambda: [-50.0, -50.0, 0.2])  # ENU box the chaser may fly in, m
