@@ -912,6 +912,19 @@ and lateral 30 (a probe, stopped after 3 trials) 13 contacts in those 3. Left of
 it. A target prediction whose height returns as a critically damped hold's would (2 rad/s: PX4's MPC_Z_P 1 and
 MPC_Z_VEL_P_ACC 4), against PX4's rebounding Hold: seeds 1-20 on the lockstep without the delay 2 of 100 over against
 0; on PX4 6 of 30 against 4 and 5 in the two runs before it (removed).
+Probes of 2026-12-25 on this page's code and lockstep (the five moderate cases and precision, each pair of variants in
+one run): sending a new plan's first command as soon as the replan is done instead of with the next 50 Hz sample
+(`mission.command_after_replan`, 20 ms sooner), seeds 1-20: 7 of 100 over 2 deg with a rotor contact (kinematic circling
+seed 10), precision 16/20, against 6 of 100, none and 17/20 without: left off. The standoff dwell in the wash at 0, 0.5,
+2 and 3 s instead of 1 s, seeds 1-20: 13, 15, 19 and 21 of 100 over 2 deg (docked 98, 98, 98 and 96; 5 and 3 collision
+episodes at 0 and 0.5 s, 2 at 3 s) against 6: 1 s is better than every neighbour, which says as much about these seeds
+(the ones the switches were tuned on) as about the dwell. Held-out seeds 21-40 on this page's configuration: moderate
+96/100 docked (4 timeouts), 9 of 100 over 2 deg, no collision; precision 16/20 (12 over, 3 collision episodes): the
+moderate docking goal holds there, the precision goal (90 %) does not, and seeds 1-20 read precision 17/20. The
+crossings that remain are of one kind: a flying target that has sunk in the wash rises into the chaser. Static seed 12
+(moderate, seeds 1-20): with the chaser 0.46 m above it the target had sunk 0.37 m below its hold; when the chaser's
+7-9 cm lateral offset moved the wash off its rotors it rose at 0.5 m/s while the chaser still glided down at 0.2 m/s,
+and the latch closed 42 deg off the axis 0.3 s later.
 
 Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, flying on its
 estimate, with the chaser companion's compute time spent in the lockstep, with 13-19): moderate turbulence with the
