@@ -920,9 +920,9 @@ seed 10), precision 16/20, against 6 of 100, none and 17/20 without: left off. T
 episodes at 0 and 0.5 s, 2 at 3 s) against 6: 1 s is better than every neighbour, which says as much about these seeds
 (the ones the switches were tuned on) as about the dwell. Held-out seeds 21-40 on this page's configuration: moderate
 96/100 docked (4 timeouts), 9 of 100 over 2 deg, no collision; precision 16/20 (12 over, 3 collision episodes): the
-moderate docking goal holds there, the precision goal (90 %) does not, and seeds 1-20 read precision 17/20. The
-crossings that remain are of one kind: a flying target that has sunk in the wash rises into the chaser. Static seed 12
-(moderate, seeds 1-20): with the chaser 0.46 m above it the target had sunk 0.37 m below its hold; when the chaser's
+moderate docking goal holds there, the precision goal (90 %) does not, and seeds 1-20 read precision 17/20. Of the
+six crossings over seeds 1-20, four began with the target rising (0.13-0.51 m/s up at the first sample over 2 deg),
+two with it about level. The one traced in full, static seed 12: with the chaser 0.46 m above it the target had sunk 0.37 m below its hold; when the chaser's
 7-9 cm lateral offset moved the wash off its rotors it rose at 0.5 m/s while the chaser still glided down at 0.2 m/s,
 and the latch closed 42 deg off the axis 0.3 s later.
 
