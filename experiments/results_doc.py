@@ -925,6 +925,14 @@ six crossings over seeds 1-20, four began with the target rising (0.13-0.51 m/s 
 two with it about level. The one traced in full, static seed 12: with the chaser 0.46 m above it the target had sunk 0.37 m below its hold; when the chaser's
 7-9 cm lateral offset moved the wash off its rotors it rose at 0.5 m/s while the chaser still glided down at 0.2 m/s,
 and the latch closed 42 deg off the axis 0.3 s later.
+Real PX4 on held-out seeds 21-30 (both vehicles, `configs/campaigns/realistic_px4_heldout.toml`): static, flying
+constant-velocity and flying circling targets with the camera 30/30 docked, none over 2 deg, no collision, mean dock
+time 7.23 s (seeds 1-10: 4 of 30 over and one trial with 2 collision episodes); precision 10/10 docked, 6 of 10 over
+2 deg (47-66 deg in five), no collision, mean dock time 14.45 s. One run of ten seeds a case: the spread between the
+two seed sets is as large as any switch measured here.
+On real PX4, `mission.command_after_replan` on and off in one run (seeds 1-10, both vehicles): flying circling target
+10/10 and none over 2 deg either way (mean dock time 8.17 s on, 7.32 s off); precision 10/10 and 5 of 10 over either
+way: no better there either.
 
 Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, flying on its
 estimate, with the chaser companion's compute time spent in the lockstep, with 13-19): moderate turbulence with the
