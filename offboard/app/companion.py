@@ -24,7 +24,7 @@ from offboard.estimation.latency import advance_state
 from offboard.estimation.planner_disturbance import PlannerDisturbance
 from offboard.estimation.relative_track import RelativeTrack
 from offboard.estimation.target_filter import TargetFilter
-from offboard.estimation.thrust_lag import ThrustLag
+from offboard.estimation.thrust_lag import ThrustHistory, ThrustLag
 from offboard.link.frames import (ThrustMap, attitude_from_tilt, quat_rotate, thrust_accel_world, thrust_direction,
                                   tilt_from_attitude)
 from offboard.app.mission import Mission, MissionInputs, MissionPhase, MissionSettings
@@ -129,6 +129,8 @@ class ChaserCompanion:
         self._last_position_t: float | None = None
         self._attitude: Attitude | None = None
         self.thrust_lag = ThrustLag(cfg.planner.tau_t, cfg.world.gravity)  # modelled collective thrust
+        # ... as it was when it shaped the state a position sample reports (estimator.filter_thrust_delay_s)
+        self.thrust_history = ThrustHistory() if cfg.estimator.filter_thrust_delay_s > 0 else None
         tau_h = cfg.estimator.hover_thrust_tau_s
         self.thrust_scale = ThrustScaleEstimator(tau_h) if tau_h > 0 else None   # online hover-thrust estimate
         # the target relative to the chaser from the docking camera (estimation/relative_track.py)
@@ -193,6 +195,8 @@ class ChaserCompanion:
         self.planner_disturbance.reset()
         self.target_filter.reset()
         self.thrust_lag.reset()
+        if self.thrust_history is not None:
+            self.thrust_history.reset()
         if self.thrust_scale is not None:
             self.thrust_scale.reset()
         self._reset_relative()
@@ -224,6 +228,8 @@ class ChaserCompanion:
         self._captured = False
         self._released_logged = False
         self.thrust_lag.reset()
+        if self.thrust_history is not None:
+            self.thrust_history.reset()
         self._reset_relative()
         self.preflight.reset()
         if self.mission.phase is not MissionPhase.CONNECT:
@@ -236,7 +242,11 @@ class ChaserCompanion:
         self.vehicle_time_s = t
         self.vehicle_clock.time_s = t
         self.thrust_lag.advance(dt)
-        accel = self._world_accel()
+        a_T = self.thrust_lag.a_T
+        if self.thrust_history is not None:
+            self.thrust_history.add(t, a_T)
+            a_T = self.thrust_history.at(t - self.cfg.estimator.filter_thrust_delay_s)
+        accel = self._world_accel(a_T)
         self.chaser_filter.predict(dt, accel)
         self.chaser_filter.update(sample.position_enu, sample.velocity_enu)
         if self.planner_disturbance.enabled and self.chaser_filter.initialised:
@@ -248,7 +258,6 @@ class ChaserCompanion:
                                        self.target_filter.state()[1] - self.chaser_filter.velocity)
         if self.thrust_scale is not None and self.plan is not None and self.session.commands_fly:
             # only while our own thrust commands fly the vehicle (not in the autopilot's Hold before OFFBOARD)
-            a_T = self.thrust_lag.a_T
             d = (accel + np.array([0.0, 0.0, self.cfg.world.gravity])) / a_T
             self.thrust_scale.update(dt, self.chaser_filter.disturbance, d, a_T)
 
@@ -334,9 +343,9 @@ class ChaserCompanion:
         roll, pitch = self._tilt()
         return self.cfg.world.gravity / max(float(thrust_direction(roll, pitch)[2]), 0.5)
 
-    def _world_accel(self) -> np.ndarray:
+    def _world_accel(self, a_T: float) -> np.ndarray:
         q = attitude_from_tilt(0.0, 0.0, self.yaw) if self._attitude is None else self._attitude.quaternion_enu_flu
-        return thrust_accel_world(q, self.thrust_lag.a_T) - np.array([0.0, 0.0, self.cfg.world.gravity])
+        return thrust_accel_world(q, a_T) - np.array([0.0, 0.0, self.cfg.world.gravity])
 
     def _mission_inputs(self, t: float) -> MissionInputs:
         fresh = self.target_feed.fresh(t) and self.target_filter.initialised
