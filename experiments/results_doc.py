@@ -313,8 +313,12 @@ def check_goals(results: dict[str, CampaignResults], bench: dict | None) -> list
     all_rows = [r for res in results.values() if res.entry.key not in _ABLATIONS for c in res.cases for r in c.rows]
     if all_rows:
         coll = sum(int(r["collisions"] or 0) for r in all_rows)
+        # campaigns not rerun have no trials here: say which, so a partial count never reads as the whole
+        absent = [e.key for e in CAMPAIGNS if e.key not in results and e.key not in _ABLATIONS]
         out.append(GoalCheck("no collision in any trial (all campaigns but the ablations)",
-                             f"{coll} collisions in {len(all_rows)} trials", coll == 0))
+                             f"{coll} collisions in {len(all_rows)} trials", coll == 0,
+                             f"counts the campaigns rerun; not counted (not rerun): {', '.join(absent)}"
+                             if absent else ""))
     if bench is not None:
         ok = bench["wall_s"] <= bench["limit_s"]
         out.append(GoalCheck(f"40-trial wind table <= {bench['limit_s']:.0f} s wall ({bench['cores']} cores)",
@@ -561,18 +565,21 @@ static case's maximum is lower and the constant-velocity case worse; without the
 hover-thrust estimate (9) both cases are about as good; without the velocity-bias state (12) both are better here
 (and the same over seeds 1-20). Each difference is one or two trials, and over seeds 1-20 about one trial in ten of
 every variant crosses the cone by more than 2 deg; they are kept on for the reasons given and not claimed as gains.
-The ablation table is the run of commit `6887a06` (carried with the document of `708350b`): it ran on the lockstep whose commands acted at once
-(the plant paragraph), and was not rerun on the one that spends the compute time (its last two rows, "command-latency
-lead and lateral weight 10", are in the campaign file and have not been run; the probes are at the end of
-"Deviations"). On this page's planner (with 19; the table above) four rows still differ on these seeds: without the docking
-camera (10) 9/10, 1.47 / 7.81 deg and 10/10, 2.65 / 17.62 deg; with Table I's lateral weight (13) 10/10, 2.65 /
-11.14 and 10/10, 0.39 / 3.94 deg; without the target keep-out (17) 43 and 2 collision episodes (moderate, severe);
-the planner before them all 10/10, 28.25 / 90.01 deg with 2 collisions and 10/10, 47.07 / 107.83 deg with 8. Every
-other row docks 10/10 at 0.00 deg. Without the capture hold (5) both cases dock sooner (5.13 and 5.03 s against
-6.77 and 6.14 s) and as clean: the crossings 18 and 19 answer were on the flying circling target, which these rows
-do not fly, and a hold of 0 with q_z 15 over seeds 1-20 of the five cases has not been measured. The rows "capture
-hold 0.55 and Table I vertical weight" reproduce the campaign before 19 trial for trial (6.01 / 6.72 s; 7.50 / 13.21
-s, 2.27 / 22.72 deg).
+The ablation table is the run of 2026-12-25, on the lockstep that spends the compute time and with 20 (each row one
+switch off, the others on; all on is campaign "realistic": static 10/10, 2.46 / 24.55 deg, mean dock time 6.82 s;
+constant velocity 10/10, 0.64 / 6.45 deg, 6.51 s). On these ten seeds, where one trial in ten of most variants
+crosses, the rows read: the planner before them all 10/10, 36.20 / 101.62 deg with 4 collision episodes and 9/10,
+62.27 / 114.59 deg with 4; without the docking camera (10) 9/10, 7.76 / 37.31 and 9/10, 5.80 / 34.47 deg; without
+the latency compensation (7) 10/10, 4.22 / 27.09 deg (10.29 s) and 9/10, 5.36 / 53.57 deg; with the filter fed the
+thrust of now (20) 10/10, 5.99 / 59.86 deg (7.97 s) and 10/10, 1.82 / 18.21 deg (6.85 s), and the precision case
+9/10 with 4 of 10 over 2 deg (11.72 s) against 9/10, 2 of 10 (9.61 s); without the target keep-out (17) 1 and 2
+collision episodes (moderate, severe). Without the capture hold (5) both cases dock sooner (5.01 and 5.40 s) with one
+trial over 2 deg each, as with it; without the standoff dwell (8), the hover-thrust estimate (9) or the velocity-bias
+state (12), and with Table I's disturbance noise (4), target process noise (11) or lateral weight (13), the rows are
+within a trial or two of all on, some better on these seeds: not claimed as gains either way. The rows
+"command-latency lead and lateral weight 10" (left off for PX4's sake, the end of "Deviations") read 0.00 / 0.00 and
+0.10 / 0.50 deg here. The table before (commit `6887a06`, on the lockstep whose commands acted at once) had every row
+but four at 10/10 and 0.00 deg.
 
 **The emulated vehicle measured against PX4** (issue 14; `configs/campaigns/realistic_plant.toml`, table above).
 The precision case docked 5/5 on real PX4 and 1/10 on the emulated flight controller, so for it the emulator was
@@ -666,12 +673,17 @@ precision trials, first 3 s of each mission; with the lateral weight of 13 the c
 it at 0.23 here and 0.29 on PX4). At moderate the two steps moved the cone counts by a trial or two
 either way (static 1, 0, 3 and 1 of 10 trials over 2 deg: before both, white noise, stiff Hold, both; circling
 flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is on this page's
-current planner (13-19) and on the lockstep that spends the chaser companion's compute time (its last three rows
-undo that), with the loop rates as the third step and the flight controller on its estimate as the fourth (the
-first three rows keep it): before the three, white noise, stiff Hold, 1 kHz loops, on truth, all: precision 2/10,
-3/10, 4/10, 9/10, 8/10 and 9/10 docked; static 7, 2, 8, 0, 1 and 1 of 10 over 2 deg; circling flying target 5, 2,
-4, 1, 2 and 2; collisions 3, 5 and 4 in the first three precision rows, 2 in the static row before the three and 1
-in the precision row on truth. With the compute time spent every step toward PX4 weighs more than it did. On the
+current planner and estimator (13-20) and on the lockstep that spends the chaser companion's compute time (its last
+three rows undo that), with the loop rates as the third step and the flight controller on its estimate as the fourth
+(the first three rows keep it): before the three, white noise, stiff Hold, 1 kHz loops, on truth, at once, all:
+precision 0/10, 5/10, 7/10, 10/10, 10/10, 9/10 and 9/10 docked; static 8, 3, 6, 0, 2, 0 and 1 of 10 over 2 deg;
+circling flying target 7, 4, 5, 0, 2, 0 and 1; a collision in the precision and the circling rows with the stiff
+Hold and in the circling row on truth. The filter's 0.07 s (20) stays in the companion in every row, the rows "at
+once" included, whose plant has no command delay (there the path is 0.04 s; the rows are plant changes the companion
+is not told of). Before 20 (the run of 2026-12-22): precision 2/10, 3/10, 4/10, 9/10, 8/10, 10/10 and 9/10; static
+7, 2, 8, 0, 1, 0 and 1 of 10 over; circling flying target 5, 2, 4, 1, 2, 0 and 2; collisions 3, 5 and 4 in the first
+three precision rows, 2 in the static row before the three and 1 in the precision row on truth. With the compute
+time spent every step toward PX4 weighs more than it did. On the
 lockstep whose commands acted at once (the run of `6887a06`) the same rows read: precision 7/10, 8/10, 10/10,
 10/10, 9/10 and 10/10; static 1, 0, 0, 0, 0 and 0; circling flying target 1, 0, 0, 0, 0 and 0; one collision, in
 the precision row with the white noise (seed 5; the target's own collision of the next sentences is gone with 17). On 13-18 the same rows read: precision
@@ -865,6 +877,32 @@ emulated vehicle before these steps; the ablation table above is the current pro
    q_z 15: none over, 100/100 docked, 6.69 s, precision 19/20, which is taken. The vertical weight is measured, not
    derived (why it shortens the docking with the higher hold was not looked into). Ablation rows
    "capture hold 0.55 and Table I vertical weight": the pair before it (the rows "Table I lateral weight" keep q_z 15).
+20. **The chaser filter fed the thrust that acted** (`estimator.filter_thrust_delay_s` = 0.07 s in
+   `configs/realistic.toml`, 0.02 s in the PX4 campaigns; 0, the paper's filter, takes the modelled thrust of the
+   sample's arrival). A command reaches the emulated vehicle's motors 30 ms after it is sent
+   (`lockstep_command_delay_s`) and a sample's state is 20 ms old, so the filter propagated each sample's interval
+   with a thrust up to 70 ms ahead of the one that acted and read every fast thrust change as a disturbance of the
+   opposite sign. In the held-out precision trial seed 38 that closed a loop: the disturbance estimate swung +-1.5
+   m/s^2 at 1.4 Hz against the thrust (4.3-15 m/s^2), the planner compensated it, and the chaser bobbed at +-0.6 m/s
+   5-20 cm above the docking point for 15 s without a capture. The residual of the reported vertical velocity's
+   change against the modelled thrust shifted back by 0-80 ms was 1.16 m/s^2 at 0 and 0.30 at 70 ms.
+   `python -m experiments.thrust_delay RUN...` identifies the delay from run folders (the motors' thrust in the
+   truth log against the thrust each plan logged; the plans' velocity against the truth for the estimate's age; plus
+   half a sample interval): emulated 0.040 + 0.020 + 0.010 = 0.070 s (median of the 100 moderate held-out trials),
+   PX4 SITL 0.005 + 0.005 + 0.010 = 0.020 s (40 trials of both PX4 runs below). PX4's path to the motors is short and
+   its estimate about 5 ms old, not the 20 ms that `telemetry_latency_s` assumes (left as it is: it is the emulated
+   telemetry's). On the emulated lockstep, 0.07 against 0, each pair in one run: seeds 1-20, the five moderate cases
+   100/100 docked and 6 of 100 over 2 deg either way, mean dock time 6.70 s against 7.08 s, precision 19/20 against
+   17/20; held-out seeds 21-40, moderate 99/100 docked against 96/100, 2 of 100 over 2 deg against 9, 6.30 s
+   against 7.29 s, precision 19/20 against 16/20 and no collision against 3 episodes in 2 trials. 0.03, 0.04 and
+   0.05 on the held-out precision case: 20/20, 19/20 and 19/20; 0.04 over seeds 1-20: moderate 99/100 and 10 of 100
+   over, precision 18/20 with a collision. On real PX4 with 0.02 (both vehicles, seeds 1-10, the camera cases and
+   precision of the PX4 tables below, a probe): moderate 30/30 docked, 1 of 30 over 2 deg (circling seed 6, 19.3
+   deg), no collision, mean dock time 6.62 s (the run without it: 4 of 30, 2 collision episodes, 7.12 s); precision
+   10/10, 5 of 10 over, 10.95 s (without: 10/10, 5 of 10 over, 10.94 s); in the campaign run after it (the PX4 tables
+   above, the same cases and seeds) 30/30 docked, none over 2 deg, no collision, 6.73 s, and precision 10/10, 4 of 10
+   over, 11.54 s. PX4 runs are not bit-reproducible and earlier runs on earlier code read 1 to 9 of 30 over: 1 and 0
+   of 30 in the two runs with it is the best PX4 has flown here, not yet a measured difference.
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
 (static) but 10/10, 8.42 / 50.44 deg (constant velocity) in a probe on the same seeds: no net gain. Also tried and
@@ -912,15 +950,16 @@ and lateral 30 (a probe, stopped after 3 trials) 13 contacts in those 3. Left of
 it. A target prediction whose height returns as a critically damped hold's would (2 rad/s: PX4's MPC_Z_P 1 and
 MPC_Z_VEL_P_ACC 4), against PX4's rebounding Hold: seeds 1-20 on the lockstep without the delay 2 of 100 over against
 0; on PX4 6 of 30 against 4 and 5 in the two runs before it (removed).
-Probes of 2026-12-25 on this page's code and lockstep (the five moderate cases and precision, each pair of variants in
+Probes of 2026-12-25 on this page's lockstep, before 20 (the five moderate cases and precision, each pair of variants in
 one run): sending a new plan's first command as soon as the replan is done instead of with the next 50 Hz sample
 (`mission.command_after_replan`, 20 ms sooner), seeds 1-20: 7 of 100 over 2 deg with a rotor contact (kinematic circling
 seed 10), precision 16/20, against 6 of 100, none and 17/20 without: left off. The standoff dwell in the wash at 0, 0.5,
 2 and 3 s instead of 1 s, seeds 1-20: 13, 15, 19 and 21 of 100 over 2 deg (docked 98, 98, 98 and 96; 5 and 3 collision
 episodes at 0 and 0.5 s, 2 at 3 s) against 6: 1 s is better than every neighbour, which says as much about these seeds
-(the ones the switches were tuned on) as about the dwell. Held-out seeds 21-40 on this page's configuration: moderate
-96/100 docked (4 timeouts), 9 of 100 over 2 deg, no collision; precision 16/20 (12 over, 3 collision episodes): the
-moderate docking goal holds there, the precision goal (90 %) does not, and seeds 1-20 read precision 17/20. Of the
+(the ones the switches were tuned on) as about the dwell. Held-out seeds 21-40 (`configs/campaigns/realistic_heldout.toml`) before 20: moderate
+96/100 docked (4 timeouts), 9 of 100 over 2 deg, no collision; precision 16/20 (12 over, 3 collision episodes), and
+seeds 1-20 read precision 17/20; with 20 (this page's configuration): moderate 99/100 (one timeout), 2 of 100 over
+2 deg, no collision, precision 19/20 (7 over, no collision), and seeds 1-20 moderate 6 of 100 over, precision 19/20. Of the
 six crossings over seeds 1-20, four began with the target rising (0.13-0.51 m/s up at the first sample over 2 deg),
 two with it about level. The one traced in full, static seed 12: with the chaser 0.46 m above it the target had sunk 0.37 m below its hold; when the chaser's
 7-9 cm lateral offset moved the wash off its rotors it rose at 0.5 m/s while the chaser still glided down at 0.2 m/s,
@@ -935,45 +974,52 @@ On real PX4, `mission.command_after_replan` on and off in one run (seeds 1-10, b
 way: no better there either.
 
 Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, flying on its
-estimate, with the chaser companion's compute time spent in the lockstep, with 13-19): moderate turbulence with the
-wash on, static 10/10, 5.99 / 59.86 deg (before the switches 9/10, 25.75 / 79.16), constant velocity 10/10, 2.60 /
-25.98 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 / 0.00 deg (before 10/10, 29.79 /
+estimate, with the chaser companion's compute time spent in the lockstep, with 13-20): moderate turbulence with the
+wash on, static 10/10, 2.46 / 24.55 deg (before the switches 9/10, 25.75 / 79.16), constant velocity 10/10, 0.64 /
+6.45 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.02 / 0.23 deg (before 10/10, 29.79 /
 99.24, 3 collisions); the same paths flown by a flying target (its companion commands them to its own flight
-controller) 10/10, 2.78 / 18.45 deg (constant velocity) and 10/10, 3.90 / 33.66 deg (circling), no collision: the
+controller) 10/10, 0.00 / 0.00 deg (constant velocity) and 10/10, 4.61 / 46.07 deg (circling), no collision: the
 target's own collision of seed 3 is gone with its keep-out (17; without it, ablation row "no target keep-out",
 contacts again). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is missed on the emulated flight
-controller: 50/50 docked, no collision, 6 of 50 over 2 deg (seed 3 in four of the five cases, 18.5-59.9 deg; flying
-constant velocity seed 1, 8.5; flying circling seed 10, 5.4). On the lockstep whose commands acted at once it was
+controller: 50/50 docked, no collision, 3 of 50 over 2 deg (seed 3, static 24.6 and constant velocity 6.4 deg;
+flying circling seed 5, 46.1); with the filter fed the thrust of now (before 20) 6 of 50 (seed 3 in four of the five
+cases, 18.5-59.9 deg; flying constant velocity seed 1, 8.5; flying circling seed 10, 5.4). On the lockstep whose commands acted at once it was
 met, 0 of 50 (and 0 of 100 over seeds 1-20; rows "commands act at once" in the plant table): that lockstep was
 easier than real time by the companion's compute time, and its 0 was an upper bound. Light with the wash on:
-static, flying constant velocity and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static 9/10,
-13.02 / 90.43 deg, and in seed 5 the chaser's body met a rotor of the target in the last approach (27 contact
-episodes in 0.55 s; no capture); flying constant velocity 10/10, 4.30 / 30.29 and flying circling 10/10, 6.24 /
-30.81 deg: 9 of 30 over 2 deg (with the commands acting at once 30/30, the worst 0.78 deg). With the wash off:
-light, moderate and severe 10/10 at 0.00 deg. Mean dock time of the five moderate cases 7.51 s over the 50 (6.83 s
-with the commands acting at once). Precision (eps 0.05) 9/10 (seed 6 timed out), 11.36 s mean dock time, 5 of 10
-over 2 deg, no collision (at once: 10/10, 10.22 s, 6 of 10; the goal there is docking: at eps_p 0.05 the hold is
+static, flying constant velocity and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static 10/10,
+8.18 / 60.21 deg, flying constant velocity 10/10, 10.49 / 49.07 and flying circling 10/10, 3.81 / 23.34 deg: 30/30
+docked, 11 of 30 over 2 deg, no collision (before 20: static 9/10, and in seed 5 the chaser's body met a rotor of
+the target in the last approach, 27 contact episodes in 0.55 s; 9 of 30 over; with the commands acting at once
+30/30, the worst 0.78 deg). With the wash off:
+light, moderate and severe 10/10 at 0.00 deg. Mean dock time of the five moderate cases 7.06 s over the 50 (7.51 s
+before 20, 6.83 s with the commands acting at once). Precision (eps 0.05) 9/10 (seed 6 timed out), 9.61 s mean dock
+time, 2 of 10 over 2 deg, no collision (before 20: 9/10, 11.36 s, 5 of 10) (at once: 10/10, 10.22 s, 6 of 10; the goal there is docking: at eps_p 0.05 the hold is
 3.75 cm above the docking point, where 2 cm of lateral error is 28 deg). The history of the moderate count over
 seeds 1-20 (probes, each on the lockstep of its day): on the flight controller flying on truth 1 of the 100 (static seed 14,
 3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the last 0.1 s before the latch with the target
 bobbing in the wash (18); before this page's 14-16 4 of 100 as well, three of them its planner's own sideways step
 (14); with Table I's lateral weight 23 of 100, and 14 of 100 on the emulated vehicle before it was measured against
 PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts); with 19 0 of 100; with the compute time spent, 13 of
-100 for the planner of 19, and 3 of 100 with the command-latency lead and lateral weight 10 (left off: worse on PX4). A looser relative-velocity noise in the relative
+100 for the planner of 19, and 3 of 100 with the command-latency lead and lateral weight 10 (left off: worse on PX4); on this page's
+configuration 6 of 100 with 20 and without it (held-out seeds 21-40: 2 against 9 of 100). A looser relative-velocity noise in the relative
 track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better
 (probes), and the glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above;
 PX4's precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of
 50 over 2 deg and the precision case 5/10.
 The precision goal (>= 90 % docked) is met on both flight controllers: 9/10 here and
-10/10 on real PX4 with the camera (0 collisions, 10.94 s mean dock time; 10.59 s before 19) (table "Realistic world
-on real PX4: the precision case", seeds 1-10, the run of commit `6887a06`).
+10/10 on real PX4 with the camera (0 collisions, 11.54 s mean dock time, 4 of 10 over 2 deg; before 20 10/10,
+10.94 s, 5 of 10; 10.59 s before 19) (table "Realistic world on real PX4: the precision case", seeds 1-10, the run of
+2026-12-25 with PX4's filter delay of 0.02 s).
 Real PX4 in the moderate world (table "Realistic world on real PX4", seeds 1-10, both vehicles, with the docking
 camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; the
-planner of 13-19; the PX4 rows do not use the emulated flight controller or the lockstep, and spend the companion's
-compute time for real; the run of commit `6887a06`, whose PX4 path this page's code does not change): static 10/10,
-0.23 / 2.26 deg, the flying constant-velocity target 10/10, 0.80 / 8.02 deg, the flying circling target 10/10, 7.75
-/ 73.99 deg: 30/30 docked, 4 of 30 over 2 deg, and one trial with 2 collision episodes. The PX4 moderate goal is
-missed. The collisions are circling seed 9 (a trial with four go-arounds): the chaser, 40 cm above the target and 11
+planner of 13-19 and the chaser filter of 20 with PX4's delay, 0.02 s; the PX4 rows do not use the emulated flight
+controller or the lockstep, and spend the companion's compute time for real; the run of 2026-12-25): static 10/10,
+6.49 s, the flying constant-velocity target 10/10, 6.66 s, the flying circling target 10/10, 7.03 s, all three 0.00 /
+0.00 deg: 30/30 docked, none over 2 deg, no collision. The PX4 moderate goal is met in this run (and in the probe
+before it, the same cases and seeds: 30/30, 1 of 30 over, circling seed 6, 19.3 deg, no collision; held-out seeds
+21-30 without 20: 30/30, none over). Before 20 (the run of commit `6887a06`): static 10/10, 0.23 / 2.26 deg, the
+flying constant-velocity target 10/10, 0.80 / 8.02 deg, the flying circling target 10/10, 7.75 / 73.99 deg: 4 of 30
+over 2 deg, and one trial with 2 collision episodes. Those collisions were circling seed 9 (a trial with four go-arounds): the chaser, 40 cm above the target and 11
 cm off its axis, followed it down as it sank at 0.45 m/s, and kept descending (0.7-0.8 m/s, the plans' own
 estimate) when the target reversed and rose at 0.4-0.5 m/s; they closed at 0.9 m/s and a rotor, then the bodies,
 touched (t = 34.32 and 34.34 s); the capture came 4.3 s later. The other three: static seed 9 (2.3 deg) and
@@ -986,13 +1032,14 @@ planner crosses too (the plant paragraph), which suggests, without showing it, t
 its plan's first command (65-75 ms on PX4 in the two trials whose ULogs I read this way) is part of it. With Table I's vertical weight instead (q_z 5; a probe on the same three cases and
 seeds) PX4 docked 30/30 with no collision and 5 of 30 over 2 deg (static seed 9, 42.0 deg; constant velocity seeds 6
 and 9, 32.7 and 8.8; circling seeds 1 and 8, 3.3 and 45.6); with the command-latency lead and lateral weight 10 (left
-off, above) 6 of 30 and no collision. Without the camera: PX4 9/10 (seed 5 timed out), 6.66 / 24.16 deg (3 of 10
-over 2 deg), and the latched pair of seed 10 sank after its capture until the target's body touched the ground (1
-collision, as in an earlier run). The campaign's emulated row (no camera) is from the same run, on the lockstep
-before it spent the compute time: 9/10 (seed 1 timed out), 1.47 / 7.81 deg (2 of 10); with the compute time spent
-(the run with the lead, so not this planner) it read 9/10, 2.73 / 12.50 (3 of 10). PX4 trials are not
+off, above) 6 of 30 and no collision. Without the camera: PX4 9/10 (seed 5 timed out), 2.13 / 21.31 deg (1 of 10
+over 2 deg), no collision (before 20: 9/10, 6.66 / 24.16 deg, 3 of 10, and the latched pair of seed 10 sank after its
+capture until the target's body touched the ground, 1 collision). The campaign's emulated row (no camera) is from the
+same run, on the lockstep that spends the compute time, with 20: 9/10 (seed 1 timed out), 7.76 / 37.31 deg (3 of 10);
+on the lockstep before it spent the compute time it read 9/10, 1.47 / 7.81 deg (2 of 10). PX4 trials are not
 bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and 0, 1
-and 0 of 10 over 2 deg (static, flying constant velocity, flying circling); this one 1, 1 and 2.
+and 0 of 10 over 2 deg (static, flying constant velocity, flying circling), the run of `6887a06` 1, 1 and 2; this one
+0, 0 and 0.
 PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
