@@ -968,7 +968,10 @@ Real PX4 on held-out seeds 21-30 (both vehicles, `configs/campaigns/realistic_px
 constant-velocity and flying circling targets with the camera 30/30 docked, none over 2 deg, no collision, mean dock
 time 7.23 s (seeds 1-10: 4 of 30 over and one trial with 2 collision episodes); precision 10/10 docked, 6 of 10 over
 2 deg (47-66 deg in five), no collision, mean dock time 14.45 s. One run of ten seeds a case: the spread between the
-two seed sets is as large as any switch measured here.
+two seed sets is as large as any switch measured here. The same file with the filter's delay of 20 (0.02 s, a run
+after it): 30/30 docked, none over 2 deg, no collision, 7.48 s; precision 10/10, 7 of 10 over, no collision, 12.53 s.
+With 20 PX4 has docked the three moderate camera cases 60/60 over seeds 1-10 and 21-30 with none over 2 deg and no
+collision (and 1 of 30 over in a probe of seeds 1-10).
 On real PX4, `mission.command_after_replan` on and off in one run (seeds 1-10, both vehicles): flying circling target
 10/10 and none over 2 deg either way (mean dock time 8.17 s on, 7.32 s off); precision 10/10 and 5 of 10 over either
 way: no better there either.
