@@ -889,7 +889,8 @@ emulated vehicle before these steps; the ablation table above is the current pro
    `python -m experiments.thrust_delay RUN...` identifies the delay from run folders (the motors' thrust in the
    truth log against the thrust each plan logged; the plans' velocity against the truth for the estimate's age; plus
    half a sample interval): emulated 0.040 + 0.020 + 0.010 = 0.070 s (median of the 100 moderate held-out trials),
-   PX4 SITL 0.005 + 0.005 + 0.010 = 0.020 s (40 trials of both PX4 runs below). PX4's path to the motors is short and
+   PX4 SITL 0.015-0.020 s (medians of 40 trials in each of four PX4 runs, with and without 20: 0-5 ms to the motors,
+   5 ms of age). PX4's path to the motors is short and
    its estimate about 5 ms old, not the 20 ms that `telemetry_latency_s` assumes (left as it is: it is the emulated
    telemetry's). On the emulated lockstep, 0.07 against 0, each pair in one run: seeds 1-20, the five moderate cases
    100/100 docked and 6 of 100 over 2 deg either way, mean dock time 6.70 s against 7.08 s, precision 19/20 against

@@ -130,6 +130,8 @@ class PlanRecord:
     states_p: np.ndarray         # (H+1, 3) planned chaser positions, world ENU
     cone_active: bool = False    # the planner's cone switch (latched) in this plan
     corridor_blocked: bool = False  # an obstacle in the docking corridor held the approach at the standoff
+    a_T: float = math.nan        # the companion's modelled thrust acceleration at the replan, m/s^2
+    velocity: np.ndarray = field(default_factory=lambda: _readonly(np.full(3, np.nan)))  # the plan's start estimate
 
 
 @dataclass(frozen=True)
@@ -228,7 +230,18 @@ def _plan(rec: dict[str, Any]) -> PlanRecord:
         states_p=_readonly(states),
         cone_active=rec.get("cone_active") is True,
         corridor_blocked=rec.get("corridor_blocked") is True,
+        a_T=num("a_T"),
+        velocity=_readonly(_vector3(rec.get("v"))),
     )
+
+
+def _vector3(value: Any) -> np.ndarray:
+    """A logged 3-vector, NaNs when it is absent or malformed."""
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return np.full(3, np.nan)
+    return v if v.shape == (3,) else np.full(3, np.nan)
 
 
 def read_offboard_log(path: Path) -> OffboardLog:

@@ -11,7 +11,7 @@ Per run, against the SITL's truth log:
   thrust the companion logged with each plan (``a_T``, on the chaser's boot clock less ``boot_offset_s``);
 - ``age_s``: the companion's ``estimator.telemetry_latency_s`` less the lag at which the plans' velocity estimate
   (carried over that latency) matches the truth best: the age it should have assumed;
-- ``delay_s``: their sum plus half the median interval between plans' samples (20 ms at 50 Hz: 10 ms).
+- ``delay_s``: their sum plus half the 50 Hz position-sample interval (10 ms), the interval's middle.
 
 Prints one row per run and the medians. The 5 ms grid is the resolution.
 """
@@ -19,7 +19,6 @@ Prints one row per run and the medians. The 5 ms grid is the resolution.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 from dataclasses import dataclass
@@ -42,26 +41,20 @@ class ThrustDelay:
     plans: int
 
 
-def _plan_rows(run_dir: Path, boot_offset_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(time on simulation time, modelled thrust a_T, estimated vertical velocity) of each logged plan."""
-    t, a, vz = [], [], []
-    with open(run_dir / "offboard" / "offboard.jsonl") as fh:
-        for line in fh:
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if rec.get("kind") == "plan" and "a_T" in rec and "v" in rec:
-                t.append(float(rec["t"]) - boot_offset_s)
-                a.append(float(rec["a_T"]))
-                vz.append(float(rec["v"][2]))
-    return np.array(t), np.array(a), np.array(vz)
+def _plan_rows(run, boot_offset_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(time on simulation time, modelled thrust a_T, estimated vertical velocity) of each logged plan that has
+    them (the run folder's plan records)."""
+    plans = run.offboard.plans if run.offboard is not None else ()
+    rows = [(p.t - boot_offset_s, p.a_T, p.velocity[2]) for p in plans
+            if np.isfinite(p.t) and np.isfinite(p.a_T) and np.isfinite(p.velocity[2])]
+    t, a, vz = (np.array(c, dtype=float) for c in zip(*rows)) if rows else (np.zeros(0),) * 3
+    return t, a, vz
 
 
 def identify(run_dir: Path) -> ThrustDelay:
     run = load_run_folder(run_dir)
     cfg = run.load_offboard_config()
-    tp, a_T, vz = _plan_rows(Path(run_dir), cfg.vehicles.chaser.boot_offset_s)
+    tp, a_T, vz = _plan_rows(run, cfg.vehicles.chaser.boot_offset_s)
     truth = run.truth
     end = truth.capture_time_s if truth.capture_time_s is not None else float(truth.t[-1])
     keep = (tp > tp[0] + 1.0) & (tp < end - 0.1) if len(tp) else np.zeros(0, bool)

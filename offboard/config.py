@@ -190,8 +190,9 @@ class EstimatorConfig(_Strict):
     # them meanwhile), against the target's prediction there. 0 = off (the plan starts at the sample)
     command_latency_s: float = Field(default=0.0, ge=0, le=0.5)
     # how long before a position sample's stamp the thrust acted that its interval is propagated with in the chaser
-    # filter (and the hover-thrust estimate), s: the command's way to the motors beyond planner.tau_t plus the
-    # estimate's age. 0 = off (the modelled thrust of the sample's arrival, as the paper's filter)
+    # filter (and the hover-thrust estimate), s: the command's way to the motors beyond planner.tau_t, the
+    # estimate's age and half the sample interval (python -m experiments.thrust_delay identifies it). 0 = off (the
+    # modelled thrust of the sample's arrival, as the paper's filter)
     filter_thrust_delay_s: float = Field(default=0.0, ge=0, le=0.3)
     # time constant of the online thrust-scale (hover-thrust) estimate, s; 0 = off: thrust commands mapped with
     # the config's max_thrust_per_mass as they are (estimation/hover_thrust.py)

@@ -2,7 +2,8 @@
 by ``python -m sitl.tools.characterise``) from the commanded thrust acceleration to the one the vehicle produces.
 
 The companion propagates it between telemetry samples and uses it twice: as the thrust input of the chaser
-filter's prediction (with the reported attitude) and as the planner's initial thrust state ``a_T``.
+filter's prediction (with the reported attitude; as it was ``estimator.filter_thrust_delay_s`` before the sample,
+through ``ThrustHistory``, when that is set) and as the planner's initial thrust state ``a_T``.
 """
 
 from __future__ import annotations
