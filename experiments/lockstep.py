@@ -55,6 +55,27 @@ class PipeTransport:
         pass
 
 
+class ComputeTimedPlanner:
+    """The planner as a lockstep companion has it: each plan costs ``compute_s`` of vehicle time, during which the
+    frames its companion writes are held (``[sitl.wire] lockstep_replan_compute_s``). A real-time companion spends
+    its replan after answering the sample that triggered it, so the samples arriving meanwhile are answered late;
+    a lockstep companion's clock stops while it computes, so without the hold they would be answered at once."""
+
+    def __init__(self, planner: Planner, hold_for, compute_s: float) -> None:  # noqa: ANN001 - PipeClientEnd.hold_for
+        self._planner = planner
+        self._hold_for = hold_for
+        self.compute_s = compute_s
+
+    def __getattr__(self, name: str) -> Any:
+        # everything but plan() is the wrapped planner's (model, geometry, offset, scp)
+        return getattr(self._planner, name)
+
+    def plan(self, *args: Any, **kwargs: Any) -> Any:
+        plan = self._planner.plan(*args, **kwargs)
+        self._hold_for(self.compute_s)
+        return plan
+
+
 class LatestSampleChannel:
     """In-process stand-in for the Zenoh latest-sample subscriber: `put` from the publisher, `take` newest."""
 
@@ -140,7 +161,11 @@ class LockstepTrial:
         validator = TargetStateValidator.for_config(cfg, "target")
         feed = TargetFeed(self.channel, validator, cfg.zenoh.max_sample_age_s)
         self.run_log = RunLog(None if run_dir is None else run_dir / "offboard" / "offboard.jsonl")
-        self.companion = ChaserCompanion(cfg, self.chaser_link, feed, Planner(cfg), self.run_log, wall_clock=clock)
+        planner: Planner | ComputeTimedPlanner = Planner(cfg)
+        if self.sitl.wire.lockstep_replan_compute_s > 0.0:
+            planner = ComputeTimedPlanner(planner, self.sitl.link("chaser").hold_for,
+                                          self.sitl.wire.lockstep_replan_compute_s)
+        self.companion = ChaserCompanion(cfg, self.chaser_link, feed, planner, self.run_log, wall_clock=clock)
         self.offboard_start_s: float | None = None
         self.sitl.stack.on_event = self._on_sitl_event
 
@@ -208,5 +233,5 @@ def run_trial(config: Path, seed: int, run_dir: Path | None = None,
     return LockstepTrial(config, seed, run_dir, overrides, sitl_overrides=sitl_overrides).run()
 
 
-__all__ = ["LatestSampleChannel", "LockstepTrial", "MissionPhase", "TrialResult", "plant_overrides",
+__all__ = ["ComputeTimedPlanner", "LatestSampleChannel", "LockstepTrial", "MissionPhase", "TrialResult", "plant_overrides",
            "run_trial"]

@@ -63,6 +63,12 @@ class SitlWireConfig(BaseModel):
     # while it computes, so without this its commands act the moment it has them. The target's companion computes
     # in well under a millisecond: its link is not delayed. 0 = off (the paper's profile).
     lockstep_command_delay_s: float = Field(default=0.0, ge=0, le=0.5)
+    # Lockstep only: each replan costs the chaser companion this long of vehicle time. A real-time companion answers
+    # every position sample at once from its current plan and replans after answering (offboard/app/companion.py),
+    # so only the samples that arrive while it replans wait, until the replan is done; the vehicle flies the old
+    # command meanwhile. In lockstep the frames the companion writes that long after a replan are held until then
+    # (experiments/lockstep.py). 0 = off (the paper's profile).
+    lockstep_replan_compute_s: float = Field(default=0.0, ge=0, le=0.5)
     # MAVLink 2 signing on the offboard (companion) links: 64 hex characters or a passphrase (SHA-256).
     # Default: the companion's own ``link.signing_key`` from the same config file, so both ends agree.
     signing_key: str | None = None

@@ -1,9 +1,9 @@
 """The chaser filter propagates each position sample's interval with the thrust that acted then
-(``estimator.filter_thrust_delay_s``): on the realistic profile a command reaches the motors 30 ms after it is sent
-(``[sitl.wire] lockstep_command_delay_s``) and the state a sample reports is 20 ms old (``[sitl.sensors]
-latency_s``). Fed the thrust of the sample's arrival, the filter read every fast thrust change as a disturbance of
-the opposite sign, and the planner, compensating it, drove a 1.4 Hz limit cycle over the target (precision case,
-seed 38: +-0.6 m/s vertically for 15 s, no capture)."""
+(``estimator.filter_thrust_delay_s``): on the realistic profile the state a sample reports is 20 ms old
+(``[sitl.sensors] latency_s``), and on the lockstep before ``[sitl.wire] lockstep_replan_compute_s`` every command
+reached the motors 30 ms after it was sent as well. Fed the thrust of the sample's arrival, the filter read every
+fast thrust change as a disturbance of the opposite sign, and the planner, compensating it, drove a 1.4 Hz limit
+cycle over the target (precision case, seed 38 on that lockstep: +-0.6 m/s vertically for 15 s, no capture)."""
 
 from pathlib import Path
 
@@ -89,8 +89,9 @@ def test_the_delay_is_identified_from_a_run_folder_as_the_profile_sets_it(tmp_pa
         trial.close()
     got = identify(tmp_path)
     assert got.plans >= 20
-    # 30 ms of command delay + the thrust model's timing on the motors' side, a 20 ms old estimate, half a sample
-    assert got.actuation_s == pytest.approx(0.04, abs=0.0101)
+    # the motors follow the modelled thrust at once (only the sample after a replan waits, 10 ms), a 20 ms old
+    # estimate, half a sample
+    assert got.actuation_s == pytest.approx(0.0, abs=0.0101)
     # the age is read off the filter's velocity estimate, which adds its own few ms of lag: 0.005-0.03 s over the 100
     # moderate trials of seeds 21-40 (median 0.02), so one run is held to +-15 ms
     assert got.age_s == pytest.approx(0.02, abs=0.0151)

@@ -38,6 +38,8 @@ def test_cli_overrides_win_and_none_means_not_given():
         ({"gcs_remote_port": 70000}, "gcs_remote_port"),
         ({"chunk_steps": 0}, "chunk_steps"),
         ({"lockstep_command_delay_s": -0.01}, "lockstep_command_delay_s"),
+        ({"lockstep_replan_compute_s": -0.01}, "lockstep_replan_compute_s"),
+        ({"lockstep_replan_compute_s": 0.6}, "lockstep_replan_compute_s"),
         ({"ports": 1}, "ports"),
     ],
 )

@@ -146,3 +146,37 @@ def test_tlog_frames_carry_big_endian_microsecond_stamps(tmp_path):
     data = (tmp_path / "x.tlog").read_bytes()
     assert struct.unpack(">Q", data[:8])[0] == 1_500_000 and data[8:12] == b"\xfdabc"
     assert struct.unpack(">Q", data[12:20])[0] == 2_000_000 and data[20:] == b"\xfdde"
+
+
+def test_pipe_hold_keeps_what_the_client_writes_next_until_the_hold_ends_and_keeps_the_order():
+    now = [10.0]
+    pipe = BytePipe("chaser", clock=lambda: now[0])
+    pipe.client_end.write(b"before")              # written before the replan: at once
+    pipe.client_end.hold_for(0.03)                # a replan of 30 ms has just been spent
+    assert [r.data for r in pipe.sitl_end.receive()] == [b"before"]
+    now[0] = 10.02
+    pipe.client_end.write(b"during")              # the next sample's answer waits for the replan's end
+    assert pipe.sitl_end.receive() == []
+    now[0] = 10.03
+    assert [r.data for r in pipe.sitl_end.receive()] == [b"during"]
+    now[0] = 10.04
+    pipe.client_end.write(b"after")               # the hold has ended: at once again
+    assert [r.data for r in pipe.sitl_end.receive()] == [b"after"]
+    # a shorter hold inside a longer one does not let later bytes overtake earlier ones
+    pipe.client_end.hold_for(0.05)
+    pipe.client_end.write(b"x")
+    pipe.client_end.hold_for(0.01)
+    pipe.client_end.write(b"y")
+    now[0] = 10.08
+    assert pipe.sitl_end.receive() == []
+    now[0] = 10.09
+    assert [r.data for r in pipe.sitl_end.receive()] == [b"xy"]
+
+
+def test_pipe_hold_needs_a_clock_and_a_finite_nonnegative_time():
+    with pytest.raises(ValueError, match="clock"):
+        BytePipe("chaser").client_end.hold_for(0.03)
+    pipe = BytePipe("chaser", clock=lambda: 0.0)
+    for bad in (-0.01, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="hold"):
+            pipe.client_end.hold_for(bad)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import errno
 import logging
+import math
 import socket
 from collections import deque
 from dataclasses import dataclass
@@ -113,8 +114,10 @@ class BytePipe:
     """Two in-memory byte queues: the SITL's end (a Transport) and the client's end (``write`` / ``read``).
 
     With ``clock`` and ``uplink_delay_s`` > 0 the client's bytes reach the SITL that long (on ``clock``) after they
-    were written: the time a real companion spends between a sample and the commands it answers with, which a
-    lockstep client, whose clock stops while it computes, does not spend (``[sitl.wire] lockstep_command_delay_s``).
+    were written (``[sitl.wire] lockstep_command_delay_s``). With ``clock``, :meth:`PipeClientEnd.hold_for` holds
+    what the client writes next until a given time: a computation the client has just finished, which real time
+    spends and a lockstep client, whose clock stops while it computes, does not (``lockstep_replan_compute_s``).
+    Bytes reach the SITL in the order they were written.
     """
 
     def __init__(self, name: str, clock: Callable[[], float] | None = None, uplink_delay_s: float = 0.0) -> None:
@@ -126,14 +129,28 @@ class BytePipe:
         self._clock = clock
         self.uplink_delay_s = float(uplink_delay_s)
         self._delayed: deque[tuple[float, bytes]] = deque()   # (due time, bytes), in order of writing
+        self._held_until = -math.inf   # clock time before which nothing the client writes from now on is handed over
         self.sitl_end = _PipeSitlEnd(self)
         self.client_end = PipeClientEnd(self)
 
     def _from_client(self, data: bytes) -> None:
-        if self.uplink_delay_s > 0.0:
-            self._delayed.append((self._clock() + self.uplink_delay_s, data))  # type: ignore[misc]
+        if self.uplink_delay_s <= 0.0 and not self._delayed and self._held_until == -math.inf:
+            self._to_sitl.append(data)
+            return
+        now = self._clock()  # type: ignore[misc]
+        # dues never decrease (the hold only grows), so the queue stays in the order of writing
+        due = max(now + self.uplink_delay_s, self._held_until)
+        if due > now + 1e-9 or self._delayed:
+            self._delayed.append((due, data))
         else:
             self._to_sitl.append(data)
+
+    def _hold_for(self, seconds: float) -> None:
+        if self._clock is None:
+            raise ValueError(f"BytePipe {self.name}: holding the client's bytes needs a clock")
+        if not (math.isfinite(seconds) and seconds >= 0.0):
+            raise ValueError(f"BytePipe {self.name}: hold of {seconds} s must be finite and >= 0")
+        self._held_until = max(self._held_until, self._clock() + seconds)
 
     def _release_due(self) -> None:
         if not self._delayed:
@@ -152,6 +169,10 @@ class PipeClientEnd:
     def write(self, data: bytes) -> None:
         if data:
             self._pipe._from_client(bytes(data))
+
+    def hold_for(self, seconds: float) -> None:
+        """What is written from now on reaches the SITL no sooner than ``seconds`` of the pipe's clock from now."""
+        self._pipe._hold_for(seconds)
 
     def read(self) -> bytes:
         q = self._pipe._to_client
