@@ -565,21 +565,26 @@ static case's maximum is lower and the constant-velocity case worse; without the
 hover-thrust estimate (9) both cases are about as good; without the velocity-bias state (12) both are better here
 (and the same over seeds 1-20). Each difference is one or two trials, and over seeds 1-20 about one trial in ten of
 every variant crosses the cone by more than 2 deg; they are kept on for the reasons given and not claimed as gains.
-The ablation table is the run of 2026-12-25, on the lockstep that spends the compute time and with 20 (each row one
-switch off, the others on; all on is campaign "realistic": static 10/10, 2.46 / 24.55 deg, mean dock time 6.82 s;
-constant velocity 10/10, 0.64 / 6.45 deg, 6.51 s). On these ten seeds, where one trial in ten of most variants
-crosses, the rows read: the planner before them all 10/10, 36.20 / 101.62 deg with 4 collision episodes and 9/10,
-62.27 / 114.59 deg with 4; without the docking camera (10) 9/10, 7.76 / 37.31 and 9/10, 5.80 / 34.47 deg; without
-the latency compensation (7) 10/10, 4.22 / 27.09 deg (10.29 s) and 9/10, 5.36 / 53.57 deg; with the filter fed the
-thrust of now (20) 10/10, 5.99 / 59.86 deg (7.97 s) and 10/10, 1.82 / 18.21 deg (6.85 s), and the precision case
-9/10 with 4 of 10 over 2 deg (11.72 s) against 9/10, 2 of 10 (9.61 s); without the target keep-out (17) 1 and 2
-collision episodes (moderate, severe). Without the capture hold (5) both cases dock sooner (5.01 and 5.40 s) with one
-trial over 2 deg each, as with it; without the standoff dwell (8), the hover-thrust estimate (9) or the velocity-bias
-state (12), and with Table I's disturbance noise (4), target process noise (11) or lateral weight (13), the rows are
-within a trial or two of all on, some better on these seeds: not claimed as gains either way. The rows
-"command-latency lead and lateral weight 10" (left off for PX4's sake, the end of "Deviations") read 0.00 / 0.00 and
-0.10 / 0.50 deg here. The table before (commit `6887a06`, on the lockstep whose commands acted at once) had every row
-but four at 10/10 and 0.00 deg.
+The ablation table is the run of 2026-12-25 with 20 and 21 (each row one switch off, the others on; all on is campaign
+"realistic": static 10/10, 0.00 / 0.00 deg, mean dock time 6.57 s; constant velocity 10/10, 0.00 / 0.00 deg, 6.31
+s; precision 10/10, 9.60 s). On these ten seeds the rows read: the planner before them all 10/10, 42.76 / 95.91 deg
+with 3 collision episodes and 10/10, 51.87 / 117.47 deg with 5; without the docking camera (10) 10/10, 2.22 / 14.52
+and 9/10, 3.45 / 17.45 deg; with Table I's lateral weight (13) 10/10, 2.36 / 17.43 and 10/10, 2.31 / 15.89 deg;
+with Table I's disturbance noise (4) or the held prediction acceleration (6) one trial over 2 deg in one or both
+cases (up to 8.65 deg); without the target keep-out (17) 57 collision episodes (moderate, the target's rotors on
+the obstacle) and 1 (severe). With the filter fed the thrust of now (20) the two moderate cases are at 0.00 deg as
+with it (6.58 and 6.31 s), and the precision case docks 8/10 (6 of 10 over 2 deg, 9.13 s) against 10/10. Without
+the capture hold (5) both cases dock sooner (4.96 and 5.08 s), one trial over 2 deg in the constant-velocity one;
+without the latency compensation (7), the standoff dwell (8), the hover-thrust estimate (9), the turn prediction or
+the looser target process noise (11) or the velocity-bias state (12) the rows are at or within a trial of all on:
+on this lockstep those are not measured gains on these seeds, and they are kept on for the reasons given in their
+items, not claimed. The rows "command-latency lead and lateral weight 10" (left off for PX4's sake, the end of
+"Deviations") read 0.29 / 2.91 and 0.86 / 5.31 deg here (static, flying circling). The table before (on the lockstep
+that held every frame 30 ms, with 20 at 0.07 s): all on static 2.46 / 24.55 deg, constant velocity 0.64 / 6.45;
+the planner before them all 36.20 / 101.62 and 62.27 / 114.59 deg with 4 and 4 collision episodes; without the
+camera 9/10 and 9/10; without the latency compensation 4.22 / 27.09 and 9/10, 5.36 / 53.57 deg; with the filter fed
+the thrust of now 5.99 / 59.86 and 1.82 / 18.21 deg, precision 9/10 either way. The one before that (commit
+`6887a06`, on the lockstep whose commands acted at once) had every row but four at 10/10 and 0.00 deg.
 
 **The emulated vehicle measured against PX4** (issue 14; `configs/campaigns/realistic_plant.toml`, table above).
 The precision case docked 5/5 on real PX4 and 1/10 on the emulated flight controller, so for it the emulator was
@@ -642,26 +647,26 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   none over 2 deg; circling flying target 6.54 and 7.50 s, none and 1 of 10 over 2 deg. That one (seed 4, 22.7 deg) is PX4's kind of crossing,
   seen on the emulated vehicle for the first time on these seeds: after a go-around, the target sank in the wash at
   0.3 m/s and then rose at 0.39 m/s into a chaser 8 cm off its axis, 6 cm above the docking point (19 answers
-  it). With 19, on the lockstep that spends the compute time (the table above): precision 8/10 on truth (a rotor
-  contact in seed 3), 9.55 s, 2 of 10 over 2 deg, against 9/10, 11.36 s and 5 of 10 on the estimate; static 6.98
-  and 7.44 s, 1 of 10 over either way; circling flying target 9.17 and 7.87 s, 2 of 10 over either way (on the
-  lockstep whose commands acted at once: precision 9/10, 9.64 s, 4 of 10 on truth against 10/10, 10.22 s, 6 of 10;
-  none over in the other two).
+  it). With 19-21 (the table above): precision 9/10 on truth, 9.87 s, 8 of 10 over 2 deg, against 10/10, 9.60 s
+  and 7 of 10 on the estimate; static 6.77 and 6.57 s and circling flying target 7.59 and 7.39 s, none over either
+  way (with 19 and 20 on the lockstep that held every frame 30 ms: precision 8/10 on truth with a rotor contact, 9.55
+  s, 2 of 10 over, against 9/10, 11.36 s and 5 of 10 on the estimate; static and circling 1 and 2 of 10 over either
+  way).
 - *The companion's compute time.* A lockstep trial steps the physics one telemetry period (20 ms), then the
   companions, on a clock that stops while they compute: the chaser's commands acted the moment it had them. In real
-  time (the multi-process runs, PX4) the replan passes first (set-up and Clarabel solves: 29-30 ms median, 43-45 ms p95 in the
-  `realistic_px4` trials here), and the vehicle flies the old command meanwhile. `[sitl.wire]
-  lockstep_command_delay_s` (0.03 s in `configs/realistic.toml`, 0 in `paper.toml`) now holds the chaser
-  companion's frames back by that much simulated time in the lockstep (`sitl/wire/transport.py` `BytePipe`; the
-  target's companion computes in well under a millisecond and is not delayed; the multi-process runs ignore it).
-  Seeds 1-20 of the five moderate cases and precision (120 trials, a probe with the target's link delayed too), the
-  planner of 19: 0 of 100 over 2 deg and 100/100 docked without the delay, 13 of 100 and 99/100 with it; precision
-  19/20 -> 15/20 with a collision. In the campaign (seeds 1-10, rows "commands act at once" against campaign
-  "realistic"): with the commands acting at once precision 10/10, 10.22 s, 6 of 10 over 2 deg; static 10/10, 6.77 s
-  and circling flying target 10/10, 7.77 s, none over; with the compute time spent 9/10, 11.36 s, 5 of 10; 10/10,
-  7.44 s, 1 of 10 (seed 3, 59.9 deg); 10/10, 7.87 s, 2 of 10 (seeds 3 and 10). The "at once" rows reproduce the
-  campaign of commit `6887a06` trial for trial. Our emulator had been easier than PX4 by the companion's compute time, and the
-  moderate goal's 0 of 50 on it was an upper bound.
+  time (the multi-process runs, PX4) the companion answers each sample at once from the plan in force and replans
+  after answering (set-up and Clarabel solves: 21 ms median, 27 ms p90 in the PX4 camera rows of `realistic_px4`;
+  29-30 ms median in earlier PX4 runs), so the sample that arrives meanwhile is answered when the replan is done.
+  `[sitl.wire] lockstep_replan_compute_s` (0.03 s in `configs/realistic.toml`, 0 in `paper.toml`) holds what the
+  chaser companion writes for that long after each replan (Deviations 21); before it, `lockstep_command_delay_s`
+  (0.03 s) held every frame that long, also those of the four samples between replans, for which real time computes
+  nothing long (the target's companion computes in well under a millisecond and is not held; the multi-process runs
+  ignore both). Rows "commands act at once" undo both, rows "every frame held 30 ms" put the lockstep before back,
+  with the filter's delay identified on it (0.07 s). Precision: 9/10 (9.39 s, 4 of 10 over 2 deg) at once, 10/10
+  (9.60 s, 7 of 10) with the replan's time, 9/10 (9.61 s, 2 of 10) with every frame held; static and circling
+  flying target none over 2 deg at once and with the replan's time, 1 of 10 each with every frame held (seed 3, 24.6
+  deg; seed 5, 46.1), which repeats the campaign of commit `4818bf2` trial for trial. The lockstep of every frame
+  held was harder than PX4 by 30 ms on four samples of five; the one before it (at once) easier by the replan.
 
 Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
 the steps were made; probes on the same campaign file): the precision case docks 1/10 before both, 3/10 with the
@@ -673,17 +678,20 @@ precision trials, first 3 s of each mission; with the lateral weight of 13 the c
 it at 0.23 here and 0.29 on PX4). At moderate the two steps moved the cone counts by a trial or two
 either way (static 1, 0, 3 and 1 of 10 trials over 2 deg: before both, white noise, stiff Hold, both; circling
 flying target 1, 1, 2, 2), and over 20 seeds they made the cone harder (below). The table above is on this page's
-current planner and estimator (13-20) and on the lockstep that spends the chaser companion's compute time (its last
-three rows undo that), with the loop rates as the third step and the flight controller on its estimate as the fourth
-(the first three rows keep it): before the three, white noise, stiff Hold, 1 kHz loops, on truth, at once, all:
-precision 0/10, 5/10, 7/10, 10/10, 10/10, 9/10 and 9/10 docked; static 8, 3, 6, 0, 2, 0 and 1 of 10 over 2 deg;
-circling flying target 7, 4, 5, 0, 2, 0 and 1; a collision in the precision and the circling rows with the stiff
-Hold and in the circling row on truth. The filter's 0.07 s (20) stays in the companion in every row, the rows "at
-once" included, whose plant has no command delay (there the path is 0.04 s; the rows are plant changes the companion
-is not told of). Before 20 (the run of 2026-12-22): precision 2/10, 3/10, 4/10, 9/10, 8/10, 10/10 and 9/10; static
+current planner and estimator (13-21) and on the lockstep that spends the chaser companion's replan time where real
+time spends it (21; rows "at once" undo it, rows "every frame held 30 ms" put the lockstep before it back), with the
+loop rates as the third step and the flight controller on its estimate as the fourth (the first three rows keep it):
+before the three, white noise, stiff Hold, 1 kHz loops, on truth, at once, all: precision 8/10, 8/10, 10/10, 10/10,
+9/10, 9/10 and 10/10 docked; static 3, 0, 0, 0, 0, 0 and 0 of 10 over 2 deg; circling flying target 2, 0, 1, 0, 0,
+0 and 0; no collision in any row. The filter's 0.03 s (20) stays in the companion in every row, the rows "at once"
+included, whose plant holds nothing back (the rows are plant changes the companion is not told of). Before 21 (the
+run of 2026-12-25 on the lockstep that held every frame 30 ms, the filter at 0.07 s): precision 0/10, 5/10, 7/10,
+10/10, 10/10, 9/10 and 9/10; static 8, 3, 6, 0, 2, 0 and 1 of 10 over; circling flying target 7, 4, 5, 0, 2, 0 and
+1; a collision in the precision and the circling rows with the stiff Hold and in the circling row on truth. Before 20
+(the run of 2026-12-22): precision 2/10, 3/10, 4/10, 9/10, 8/10, 10/10 and 9/10; static
 7, 2, 8, 0, 1, 0 and 1 of 10 over; circling flying target 5, 2, 4, 1, 2, 0 and 2; collisions 3, 5 and 4 in the first
-three precision rows, 2 in the static row before the three and 1 in the precision row on truth. With the compute
-time spent every step toward PX4 weighs more than it did. On the
+three precision rows, 2 in the static row before the three and 1 in the precision row on truth. With every frame
+held 30 ms every step toward PX4 weighed more than it did. On the
 lockstep whose commands acted at once (the run of `6887a06`) the same rows read: precision 7/10, 8/10, 10/10,
 10/10, 9/10 and 10/10; static 1, 0, 0, 0, 0 and 0; circling flying target 1, 0, 0, 0, 0 and 0; one collision, in
 the precision row with the white noise (seed 5; the target's own collision of the next sentences is gone with 17). On 13-18 the same rows read: precision
@@ -877,10 +885,10 @@ emulated vehicle before these steps; the ablation table above is the current pro
    q_z 15: none over, 100/100 docked, 6.69 s, precision 19/20, which is taken. The vertical weight is measured, not
    derived (why it shortens the docking with the higher hold was not looked into). Ablation rows
    "capture hold 0.55 and Table I vertical weight": the pair before it (the rows "Table I lateral weight" keep q_z 15).
-20. **The chaser filter fed the thrust that acted** (`estimator.filter_thrust_delay_s` = 0.07 s in
-   `configs/realistic.toml`, 0.02 s in the PX4 campaigns; 0, the paper's filter, takes the modelled thrust of the
-   sample's arrival). A command reaches the emulated vehicle's motors 30 ms after it is sent
-   (`lockstep_command_delay_s`) and a sample's state is 20 ms old, so the filter propagated each sample's interval
+20. **The chaser filter fed the thrust that acted** (`estimator.filter_thrust_delay_s` = 0.03 s in
+   `configs/realistic.toml` since 21, 0.07 s before it, 0.02 s in the PX4 campaigns; 0, the paper's filter, takes the
+   modelled thrust of the sample's arrival). On the lockstep before 21 a command reached the emulated vehicle's motors
+   30 ms after it was sent (`lockstep_command_delay_s`) and a sample's state is 20 ms old, so the filter propagated each sample's interval
    with a thrust up to 70 ms ahead of the one that acted and read every fast thrust change as a disturbance of the
    opposite sign. In the held-out precision trial seed 38 that closed a loop: the disturbance estimate swung +-1.5
    m/s^2 at 1.4 Hz against the thrust (4.3-15 m/s^2), the planner compensated it, and the chaser bobbed at +-0.6 m/s
@@ -903,7 +911,29 @@ emulated vehicle before these steps; the ablation table above is the current pro
    10/10, 5 of 10 over, 10.95 s (without: 10/10, 5 of 10 over, 10.94 s); in the campaign run after it (the PX4 tables
    above, the same cases and seeds) 30/30 docked, none over 2 deg, no collision, 6.73 s, and precision 10/10, 4 of 10
    over, 11.54 s. PX4 runs are not bit-reproducible and earlier runs on earlier code read 1 to 9 of 30 over: 1 and 0
-   of 30 in the two runs with it is the best PX4 has flown here, not yet a measured difference.
+   of 30 in the two runs with it is the best PX4 has flown here, not yet a measured difference. (The emulated numbers
+   of this item are on the lockstep before 21.)
+21. **The lockstep spends the replan's time where real time spends it** (`[sitl.wire] lockstep_replan_compute_s` =
+   0.03 s in `configs/realistic.toml`, in place of `lockstep_command_delay_s` = 0.03 s; 0 in `paper.toml`). The
+   chaser companion answers each 50 Hz position sample at once from the plan in force and replans after answering,
+   every fifth sample. In real time only what it sends while the replan runs waits, until the replan is done: the
+   next sample's answer, 10 ms late for a 30 ms replan. The lockstep had held every frame 30 ms, four of five of them
+   for a replan that was not running, and its motors followed the modelled thrust 40 ms late where PX4 SITL's follow
+   it 0-5 ms late (`python -m experiments.thrust_delay` on the run folders). It now holds only what the chaser
+   companion writes within 30 ms after each replan (`experiments/lockstep.py` `ComputeTimedPlanner`, a hold on
+   `sitl/wire/transport.py` `BytePipe`): 0 ms to the motors (median of 100 moderate trials of seeds 1-20, and the same
+   on held-out seeds 21-40), and 20's delay re-identified at 0.020 s of age + 0.010 s, 0.03 s. The replan times
+   measured: 21 ms median, 27 ms p90 in the PX4 camera rows of `realistic_px4` (both PX4 instances on the same two
+   cores), 29-30 ms median in earlier PX4 runs, 11 ms in a lockstep trial alone; 30 ms is kept, no kinder than the
+   PX4 runs measured. Seeds 1-20, the five moderate cases and precision, in one run, with 20's delay at 0.03 / 0.04
+   / 0.07 s: 0 / 1 / 2 of 100 over 2 deg, all 100 docked, no collision, precision 20/20 each (on the lockstep before,
+   with 0.07: 6 of 100 and 19/20). Campaign "realistic" (seeds 1-10, the tables above): moderate 50/50 docked, none
+   over 2 deg, no collision (3 of 50 before), precision 10/10 (9/10 before); held-out seeds 21-40: moderate 100/100,
+   2 of 100 over 2 deg (circling seed 27, 3.7 deg; flying circling seed 23, 5.1), no collision, precision 20/20
+   (99/100, 2 of 100 and 19/20 before). Rows "every frame held 30 ms (the lockstep before)" of
+   the plant table (with 20's 0.07 s) repeat the campaign before trial for trial: static seed 3, 24.6 deg; constant
+   velocity seed 3, 6.4; flying circling seed 5, 46.1; precision 9/10, 9.61 s. The rows "commands act at once" (no
+   replan time at all): moderate none over 2 deg, precision 9/10.
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"
 candidate holds the attitude and thrust that cancel w instead of level hover) gave 10/10, 2.14 / 13.64 deg
 (static) but 10/10, 8.42 / 50.44 deg (constant velocity) in a probe on the same seeds: no net gain. Also tried and
@@ -951,7 +981,7 @@ and lateral 30 (a probe, stopped after 3 trials) 13 contacts in those 3. Left of
 it. A target prediction whose height returns as a critically damped hold's would (2 rad/s: PX4's MPC_Z_P 1 and
 MPC_Z_VEL_P_ACC 4), against PX4's rebounding Hold: seeds 1-20 on the lockstep without the delay 2 of 100 over against
 0; on PX4 6 of 30 against 4 and 5 in the two runs before it (removed).
-Probes of 2026-12-25 on this page's lockstep, before 20 (the five moderate cases and precision, each pair of variants in
+Probes of 2026-12-25 on the lockstep before 21, before 20 (the five moderate cases and precision, each pair of variants in
 one run): sending a new plan's first command as soon as the replan is done instead of with the next 50 Hz sample
 (`mission.command_after_replan`, 20 ms sooner), seeds 1-20: 7 of 100 over 2 deg with a rotor contact (kinematic circling
 seed 10), precision 16/20, against 6 of 100, none and 17/20 without: left off. The standoff dwell in the wash at 0, 0.5,
@@ -959,7 +989,7 @@ seed 10), precision 16/20, against 6 of 100, none and 17/20 without: left off. T
 episodes at 0 and 0.5 s, 2 at 3 s) against 6: 1 s is better than every neighbour, which says as much about these seeds
 (the ones the switches were tuned on) as about the dwell. Held-out seeds 21-40 (`configs/campaigns/realistic_heldout.toml`) before 20: moderate
 96/100 docked (4 timeouts), 9 of 100 over 2 deg, no collision; precision 16/20 (12 over, 3 collision episodes), and
-seeds 1-20 read precision 17/20; with 20 (this page's configuration): moderate 99/100 (one timeout), 2 of 100 over
+seeds 1-20 read precision 17/20; with 20 (still before 21): moderate 99/100 (one timeout), 2 of 100 over
 2 deg, no collision, precision 19/20 (7 over, no collision), and seeds 1-20 moderate 6 of 100 over, precision 19/20. Of the
 six crossings over seeds 1-20, four began with the target rising (0.13-0.51 m/s up at the first sample over 2 deg),
 two with it about level. The one traced in full, static seed 12: with the chaser 0.46 m above it the target had sunk 0.37 m below its hold; when the chaser's
@@ -978,39 +1008,38 @@ On real PX4, `mission.command_after_replan` on and off in one run (seeds 1-10, b
 way: no better there either.
 
 Together (campaign "realistic", seeds 1-10, on the emulated vehicle measured against PX4 above, flying on its
-estimate, with the chaser companion's compute time spent in the lockstep, with 13-20): moderate turbulence with the
-wash on, static 10/10, 2.46 / 24.55 deg (before the switches 9/10, 25.75 / 79.16), constant velocity 10/10, 0.64 /
-6.45 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.02 / 0.23 deg (before 10/10, 29.79 /
-99.24, 3 collisions); the same paths flown by a flying target (its companion commands them to its own flight
-controller) 10/10, 0.00 / 0.00 deg (constant velocity) and 10/10, 4.61 / 46.07 deg (circling), no collision: the
-target's own collision of seed 3 is gone with its keep-out (17; without it, ablation row "no target keep-out",
-contacts again). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is missed on the emulated flight
-controller: 50/50 docked, no collision, 3 of 50 over 2 deg (seed 3, static 24.6 and constant velocity 6.4 deg;
-flying circling seed 5, 46.1); with the filter fed the thrust of now (before 20) 6 of 50 (seed 3 in four of the five
-cases, 18.5-59.9 deg; flying constant velocity seed 1, 8.5; flying circling seed 10, 5.4). On the lockstep whose commands acted at once it was
-met, 0 of 50 (and 0 of 100 over seeds 1-20; rows "commands act at once" in the plant table): that lockstep was
-easier than real time by the companion's compute time, and its 0 was an upper bound. Light with the wash on:
-static, flying constant velocity and flying circling 10/10, 0.00 / 0.00 deg. Severe with the wash on: static 10/10,
-8.18 / 60.21 deg, flying constant velocity 10/10, 10.49 / 49.07 and flying circling 10/10, 3.81 / 23.34 deg: 30/30
-docked, 11 of 30 over 2 deg, no collision (before 20: static 9/10, and in seed 5 the chaser's body met a rotor of
-the target in the last approach, 27 contact episodes in 0.55 s; 9 of 30 over; with the commands acting at once
-30/30, the worst 0.78 deg). With the wash off:
-light, moderate and severe 10/10 at 0.00 deg. Mean dock time of the five moderate cases 7.06 s over the 50 (7.51 s
-before 20, 6.83 s with the commands acting at once). Precision (eps 0.05) 9/10 (seed 6 timed out), 9.61 s mean dock
-time, 2 of 10 over 2 deg, no collision (before 20: 9/10, 11.36 s, 5 of 10) (at once: 10/10, 10.22 s, 6 of 10; the goal there is docking: at eps_p 0.05 the hold is
-3.75 cm above the docking point, where 2 cm of lateral error is 28 deg). The history of the moderate count over
+estimate, on the lockstep that spends the chaser companion's replan time where real time spends it, with 13-21):
+moderate turbulence with the wash on, static 10/10, 0.00 / 0.00 deg (before the switches 9/10, 25.75 / 79.16),
+constant velocity 10/10, 0.00 / 0.00 deg (before 10/10, 43.04 / 105.19 with 9 collisions), circling 10/10, 0.00 /
+0.00 deg (before 10/10, 29.79 / 99.24, 3 collisions); the same paths flown by a flying target (its companion
+commands them to its own flight controller) 10/10, 0.00 / 0.00 deg (constant velocity and circling), no collision:
+the target's own collision of seed 3 is gone with its keep-out (17; without it, ablation row "no target keep-out",
+contacts again). The moderate goal (>= 95 % docked, no collision, <= 2 deg) is met on the emulated flight
+controller: 50/50 docked, no collision, none over 2 deg, mean dock time 6.73 s over the 50. On the lockstep before
+21, which held every frame of the chaser companion 30 ms, it was missed: 3 of 50 over 2 deg (seed 3, static 24.6
+and constant velocity 6.4 deg; flying circling seed 5, 46.1), 7.06 s; with the filter fed the thrust of now as well
+(before 20) 6 of 50. Light with the wash on: static, flying constant velocity and flying circling 10/10, 0.00 / 0.00
+deg. Severe with the wash on: static 10/10, 1.84 / 9.41 deg, flying constant velocity 10/10, 0.83 / 4.75 and flying
+circling 10/10, 2.20 / 21.99 deg: 30/30 docked, 6 of 30 over 2 deg, no collision (before 21: 30/30, 11 of 30 over;
+before 20: static 9/10, and in seed 5 the chaser's body met a rotor of the target in the last approach, 27 contact
+episodes in 0.55 s). With the wash off: light, moderate and severe 10/10 at 0.00 deg. Precision (eps 0.05) 10/10,
+9.60 s mean dock time, 7 of 10 over 2 deg, no collision (before 21: 9/10, seed 6 timed out, 9.61 s, 2 of 10; before
+20: 9/10, 11.36 s, 5 of 10; the goal there is docking: at eps_p 0.05 the hold is 3.75 cm above the docking point,
+where 2 cm of lateral error is 28 deg). Held-out seeds 21-40 (`configs/campaigns/realistic_heldout.toml`): moderate
+100/100, 2 of 100 over 2 deg, no collision; precision 20/20, no collision. The history of the moderate count over
 seeds 1-20 (probes, each on the lockstep of its day): on the flight controller flying on truth 1 of the 100 (static seed 14,
 3.3 deg, in the last 0.1 s); with the hold of 0.45 4 of 100, all in the last 0.1 s before the latch with the target
 bobbing in the wash (18); before this page's 14-16 4 of 100 as well, three of them its planner's own sideways step
 (14); with Table I's lateral weight 23 of 100, and 14 of 100 on the emulated vehicle before it was measured against
 PX4 (seeds 11, 13, 14 and 17 recur across cases: their gusts); with 19 0 of 100; with the compute time spent, 13 of
-100 for the planner of 19, and 3 of 100 with the command-latency lead and lateral weight 10 (left off: worse on PX4); on this page's
-configuration 6 of 100 with 20 and without it (held-out seeds 21-40: 2 against 9 of 100). A looser relative-velocity noise in the relative
+100 for the planner of 19, and 3 of 100 with the command-latency lead and lateral weight 10 (left off: worse on PX4); on the
+lockstep before 21 6 of 100 with 20 and without it (held-out seeds 21-40: 2 against 9 of 100); with 21, this page's configuration, 0 of
+100 (held-out 2 of 100). A looser relative-velocity noise in the relative
 track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.01 m, 0.01 m/s) was no better
 (probes), and the glide floor at the height where the lateral offset is 20 deg off the axis (tried before, above;
 PX4's precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of
 50 over 2 deg and the precision case 5/10.
-The precision goal (>= 90 % docked) is met on both flight controllers: 9/10 here and
+The precision goal (>= 90 % docked) is met on both flight controllers: 10/10 here (20/20 over seeds 1-20 and 21-40) and
 10/10 on real PX4 with the camera (0 collisions, 11.54 s mean dock time, 4 of 10 over 2 deg; before 20 10/10,
 10.94 s, 5 of 10; 10.59 s before 19) (table "Realistic world on real PX4: the precision case", seeds 1-10, the run of
 2026-12-25 with PX4's filter delay of 0.02 s).
@@ -1031,15 +1060,17 @@ constant velocity seed 9 (8.0 deg) in the last half second before the latch, and
 these trials PX4's attitude setpoint swings from one plan to the next: over the cone phase its rms is 1.7-3.7 deg
 in 24 of the 30 camera trials and 4.6-8.5 deg in the other six (seeds 6 and 9 of each case, which hold three of the
 four crossings); in static seed 9 of the q_z 5 probe below, 42 deg, it swung +-25 deg plan to plan for a second (rms
-16 deg), PX4's attitude following 0.11 s behind. On the lockstep that spends the companion's compute time the same
-planner crosses too (the plant paragraph), which suggests, without showing it, that the time between a sample and
-its plan's first command (65-75 ms on PX4 in the two trials whose ULogs I read this way) is part of it. With Table I's vertical weight instead (q_z 5; a probe on the same three cases and
+16 deg), PX4's attitude following 0.11 s behind. On the lockstep before 21, which held every command 30 ms, the same
+planner crossed too (the plant paragraph); with the replan's time spent only where real time spends it (21) it does
+not on these seeds, and PX4, whose motors follow the modelled thrust 0-5 ms late, is the reference for how much of
+PX4's crossing is the time between a sample and its plan's first command (65-75 ms on PX4 in the two trials whose
+ULogs I read this way). With Table I's vertical weight instead (q_z 5; a probe on the same three cases and
 seeds) PX4 docked 30/30 with no collision and 5 of 30 over 2 deg (static seed 9, 42.0 deg; constant velocity seeds 6
 and 9, 32.7 and 8.8; circling seeds 1 and 8, 3.3 and 45.6); with the command-latency lead and lateral weight 10 (left
 off, above) 6 of 30 and no collision. Without the camera: PX4 9/10 (seed 5 timed out), 2.13 / 21.31 deg (1 of 10
 over 2 deg), no collision (before 20: 9/10, 6.66 / 24.16 deg, 3 of 10, and the latched pair of seed 10 sank after its
 capture until the target's body touched the ground, 1 collision). The campaign's emulated row (no camera) is from the
-same run, on the lockstep that spends the compute time, with 20: 9/10 (seed 1 timed out), 7.76 / 37.31 deg (3 of 10);
+same run, on the lockstep before 21 (every frame held 30 ms), with 20 at 0.07 s: 9/10 (seed 1 timed out), 7.76 / 37.31 deg (3 of 10);
 on the lockstep before it spent the compute time it read 9/10, 1.47 / 7.81 deg (2 of 10). PX4 trials are not
 bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and 0, 1
 and 0 of 10 over 2 deg (static, flying constant velocity, flying circling), the run of `6887a06` 1, 1 and 2; this one
@@ -1054,6 +1085,11 @@ mismatch in the realistic world (heavier, weaker, attitude loop twice as slow, 6
 companion knows 20, attitude noise; measured before the camera): static 0/10 (timeouts, 0 collisions; the chaser
 does not settle within eps_v with a loop twice as slow as its model), constant velocity 9/10, 5.21 / 21.38 deg, 0
 collisions, against 3/10 with 269 and 4/10 with 34 collision episodes for the planner before the switches. On the
+current profile (`configs/campaigns/mismatch_realistic.toml`, run 2026-12-25; not in the tables above) that
+combination defeats the realistic planner: static 0/10 and constant velocity 0/10 with 11 collision episodes (on the
+lockstep before 21, the same day: 0/10, and 1/10 with 5), the planner before the switches 0/10 with 72 and 8/10
+with 61 episodes. The companion is told none of it; the 40 ms of latency it does not know and the attitude loop
+twice as slow as its model are the likely causes, not traced. On the
 paper's world the switches are slower and no safer (mismatch campaign, "new planner" rows: 80/80, 0.00 deg, 0
 collisions, dock time 6.06-7.64 s against 4.51-5.11 s), so they stay off there and the paper's tables are
 unchanged.
