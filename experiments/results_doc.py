@@ -655,7 +655,7 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
 - *The companion's compute time.* A lockstep trial steps the physics one telemetry period (20 ms), then the
   companions, on a clock that stops while they compute: the chaser's commands acted the moment it had them. In real
   time (the multi-process runs, PX4) the companion answers each sample at once from the plan in force and replans
-  after answering (set-up and Clarabel solves: 21 ms median, 27 ms p90 in the PX4 camera rows of `realistic_px4`;
+  after answering (set-up and Clarabel solves: 17-21 ms median, 23-27 ms p90 in two runs of the PX4 camera rows of `realistic_px4`;
   29-30 ms median in earlier PX4 runs), so the sample that arrives meanwhile is answered when the replan is done.
   `[sitl.wire] lockstep_replan_compute_s` (0.03 s in `configs/realistic.toml`, 0 in `paper.toml`) holds what the
   chaser companion writes for that long after each replan (Deviations 21); before it, `lockstep_command_delay_s`
@@ -923,8 +923,8 @@ emulated vehicle before these steps; the ablation table above is the current pro
    companion writes within 30 ms after each replan (`experiments/lockstep.py` `ComputeTimedPlanner`, a hold on
    `sitl/wire/transport.py` `BytePipe`): 0 ms to the motors (median of 100 moderate trials of seeds 1-20, and the same
    on held-out seeds 21-40), and 20's delay re-identified at 0.020 s of age + 0.010 s, 0.03 s. The replan times
-   measured: 21 ms median, 27 ms p90 in the PX4 camera rows of `realistic_px4` (both PX4 instances on the same two
-   cores), 29-30 ms median in earlier PX4 runs, 11 ms in a lockstep trial alone; 30 ms is kept, no kinder than the
+   measured: 17-21 ms median, 23-27 ms p90 in two runs of the PX4 camera rows of `realistic_px4` (both PX4 instances on
+   the same two cores), 29-30 ms median in earlier PX4 runs, 11 ms in a lockstep trial alone; 30 ms is kept, no kinder than the
    PX4 runs measured. Seeds 1-20, the five moderate cases and precision, in one run, with 20's delay at 0.03 / 0.04
    / 0.07 s: 0 / 1 / 2 of 100 over 2 deg, all 100 docked, no collision, precision 20/20 each (on the lockstep before,
    with 0.07: 6 of 100 and 19/20). Campaign "realistic" (seeds 1-10, the tables above): moderate 50/50 docked, none
@@ -1040,16 +1040,18 @@ track (0.06 m/s) or a chaser filter that trusts the smoother telemetry more (0.0
 PX4's precision landing likewise descends only inside PLD_HACC_RAD), probed again on this vehicle, was worse: 11 of
 50 over 2 deg and the precision case 5/10.
 The precision goal (>= 90 % docked) is met on both flight controllers: 10/10 here (20/20 over seeds 1-20 and 21-40) and
-10/10 on real PX4 with the camera (0 collisions, 11.54 s mean dock time, 4 of 10 over 2 deg; before 20 10/10,
-10.94 s, 5 of 10; 10.59 s before 19) (table "Realistic world on real PX4: the precision case", seeds 1-10, the run of
-2026-12-25 with PX4's filter delay of 0.02 s).
+10/10 on real PX4 with the camera (0 collisions, 10.84 s mean dock time, 5 of 10 over 2 deg; the run before, on
+the code of 20, 10/10, 11.54 s, 4 of 10; before 20 10/10, 10.94 s, 5 of 10; 10.59 s before 19) (table "Realistic
+world on real PX4: the precision case", seeds 1-10, the run of 2026-12-25 on the code of 21 with PX4's filter delay
+of 0.02 s).
 Real PX4 in the moderate world (table "Realistic world on real PX4", seeds 1-10, both vehicles, with the docking
 camera, on a PX4 vehicle its own MAVLink component, `sitl/docking_camera_device.py`, and the GNSS offset above; the
 planner of 13-19 and the chaser filter of 20 with PX4's delay, 0.02 s; the PX4 rows do not use the emulated flight
-controller or the lockstep, and spend the companion's compute time for real; the run of 2026-12-25): static 10/10,
-6.49 s, the flying constant-velocity target 10/10, 6.66 s, the flying circling target 10/10, 7.03 s, all three 0.00 /
-0.00 deg: 30/30 docked, none over 2 deg, no collision. The PX4 moderate goal is met in this run (and in the probe
-before it, the same cases and seeds: 30/30, 1 of 30 over, circling seed 6, 19.3 deg, no collision; held-out seeds
+controller or the lockstep, and spend the companion's compute time for real; the run of 2026-12-25 on the code of
+21, which changes only the lockstep): static 10/10, 6.43 s, the flying constant-velocity target 10/10, 6.63 s, the
+flying circling target 10/10, 7.00 s, all three 0.00 / 0.00 deg: 30/30 docked, none over 2 deg, no collision. The
+PX4 moderate goal is met in this run, as in the run before it on the code of 20 (30/30, none over, 6.49, 6.66 and
+7.03 s) and in the probe before that (30/30, 1 of 30 over, circling seed 6, 19.3 deg, no collision; held-out seeds
 21-30 without 20: 30/30, none over). Before 20 (the run of commit `6887a06`): static 10/10, 0.23 / 2.26 deg, the
 flying constant-velocity target 10/10, 0.80 / 8.02 deg, the flying circling target 10/10, 7.75 / 73.99 deg: 4 of 30
 over 2 deg, and one trial with 2 collision episodes. Those collisions were circling seed 9 (a trial with four go-arounds): the chaser, 40 cm above the target and 11
@@ -1067,14 +1069,15 @@ PX4's crossing is the time between a sample and its plan's first command (65-75 
 ULogs I read this way). With Table I's vertical weight instead (q_z 5; a probe on the same three cases and
 seeds) PX4 docked 30/30 with no collision and 5 of 30 over 2 deg (static seed 9, 42.0 deg; constant velocity seeds 6
 and 9, 32.7 and 8.8; circling seeds 1 and 8, 3.3 and 45.6); with the command-latency lead and lateral weight 10 (left
-off, above) 6 of 30 and no collision. Without the camera: PX4 9/10 (seed 5 timed out), 2.13 / 21.31 deg (1 of 10
-over 2 deg), no collision (before 20: 9/10, 6.66 / 24.16 deg, 3 of 10, and the latched pair of seed 10 sank after its
-capture until the target's body touched the ground, 1 collision). The campaign's emulated row (no camera) is from the
-same run, on the lockstep before 21 (every frame held 30 ms), with 20 at 0.07 s: 9/10 (seed 1 timed out), 7.76 / 37.31 deg (3 of 10);
-on the lockstep before it spent the compute time it read 9/10, 1.47 / 7.81 deg (2 of 10). PX4 trials are not
-bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and 3, 1, 2 and 2, 2, 2 and 5, and 0, 1
-and 0 of 10 over 2 deg (static, flying constant velocity, flying circling), the run of `6887a06` 1, 1 and 2; this one
-0, 0 and 0.
+off, above) 6 of 30 and no collision. Without the camera: PX4 9/10, 4.13 / 23.06 deg (3 of 10 over 2 deg), no
+collision, 11.13 s (the run before, on the code of 20: 9/10, 2.13 / 21.31 deg, 1 of 10; before 20: 9/10, 6.66 /
+24.16 deg, 3 of 10, and the latched pair of seed 10 sank after its capture until the target's body touched the
+ground, 1 collision). The campaign's emulated row (no camera) is from the same run, with 21: 10/10, 2.22 / 14.52 deg
+(2 of 10), as ablation row "no docking camera" (the same trials); on the lockstep before 21 (every frame held 30 ms,
+20 at 0.07 s) 9/10, 7.76 / 37.31 deg (3 of 10); on the lockstep before it spent the compute time 9/10, 1.47 / 7.81
+deg (2 of 10). PX4 trials are not bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and
+3, 1, 2 and 2, 2, 2 and 5, and 0, 1 and 0 of 10 over 2 deg (static, flying constant velocity, flying circling), the
+run of `6887a06` 1, 1 and 2; the two runs with 20 0, 0 and 0 each.
 PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
