@@ -233,5 +233,5 @@ def run_trial(config: Path, seed: int, run_dir: Path | None = None,
     return LockstepTrial(config, seed, run_dir, overrides, sitl_overrides=sitl_overrides).run()
 
 
-__all__ = ["ComputeTimedPlanner", "LatestSampleChannel", "LockstepTrial", "MissionPhase", "TrialResult", "plant_overrides",
-           "run_trial"]
+__all__ = ["ComputeTimedPlanner", "LatestSampleChannel", "LockstepTrial", "MissionPhase", "TrialResult",
+           "plant_overrides", "run_trial"]

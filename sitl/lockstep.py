@@ -3,9 +3,10 @@
 Same World, commanders and endpoint code as the UDP runtime; only the transport and the clock differ. A client
 (the campaign runner's offboard side, a test) writes real MAVLink frames with ``link(name).write(bytes)`` and reads
 the vehicle's frames with ``link(name).read()``. Bytes written before ``advance`` are handled at the start of the
-first chunk (the chaser's, with ``[sitl.wire] lockstep_command_delay_s``, of the first chunk that long after they were
-written: its companion's compute time, which real time spends and lockstep does not); telemetry produced during
-``advance`` is waiting in ``read()`` afterwards. Seeded runs repeat exactly.
+first chunk; the chaser's, with ``[sitl.wire] lockstep_command_delay_s``, at the first chunk that long after they
+were written, and those written while ``link(name).hold_for`` holds the link (``lockstep_replan_compute_s``: the
+companion's replan, which real time spends and lockstep does not; experiments/lockstep.py) at the first chunk after
+the hold. Telemetry produced during ``advance`` is waiting in ``read()`` afterwards. Seeded runs repeat exactly.
 """
 
 from __future__ import annotations
