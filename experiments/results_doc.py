@@ -1078,6 +1078,13 @@ ground, 1 collision). The campaign's emulated row (no camera) is from the same r
 deg (2 of 10). PX4 trials are not bit-reproducible (several processes): earlier runs on earlier code read 1, 2 and
 3, 1, 2 and 2, 2, 2 and 5, and 0, 1 and 0 of 10 over 2 deg (static, flying constant velocity, flying circling), the
 run of `6887a06` 1, 1 and 2; the two runs with 20 0, 0 and 0 each.
+Severe turbulence on real PX4 (`configs/campaigns/realistic_px4_severe.toml`, seeds 1-10, both vehicles, the camera,
+the code of 21; not in the tables above, its first run): static 9/10, 0.00 / 0.00 deg, 6.11 s; flying constant
+velocity 8/10, 2.07 / 17.49 deg, 6.40 s; flying circling 8/10, 9.02 / 49.56 deg, 8.74 s: 25/30 docked, 5 of 30 over
+2 deg, no collision. The five that did not dock are seeds 1 and 2 of each case but static seed 1: in seed 2 no vehicle
+pair handed over (PX4's Hold in those gusts never stayed 1 s within the preflight's 0.3 m window), in seed 1 the
+preflight took 76 s and the trial's time ran out 6 s into the mission (both seed-1 trials are among the five over 2
+deg). The emulated flight controller on the same seeds (campaign "realistic"): 30/30, 6 of 30 over, no collision.
 PX4's position hold sits 0.2-0.5 m off its setpoint for
 seconds at a time in these gusts: with the preflight's former rule (1 s within 0.15 m and under 0.10 m/s sample by
 sample) 1/3 docked in a probe (seeds 1-3), with its window rule (the means of the last 1 s of samples within 0.15 m
