@@ -665,7 +665,7 @@ against PX4 SITL (`../shared/px4`, both vehicles, the same MuJoCo world) and set
   with the filter's delay identified on it (0.07 s). Precision: 9/10 (9.39 s, 4 of 10 over 2 deg) at once, 10/10
   (9.60 s, 7 of 10) with the replan's time, 9/10 (9.61 s, 2 of 10) with every frame held; static and circling
   flying target none over 2 deg at once and with the replan's time, 1 of 10 each with every frame held (seed 3, 24.6
-  deg; seed 5, 46.1), which repeats the campaign of commit `4818bf2` trial for trial. The lockstep of every frame
+  deg; seed 5, 46.1), which repeats the campaign run on commit `649964b` trial for trial (40 trials, six metrics each). The lockstep of every frame
   held was harder than PX4 by 30 ms on four samples of five; the one before it (at once) easier by the replan.
 
 Each step alone and both (the same seeds; "both" is campaign "realistic"), first with Table I's lateral weight (as
@@ -931,7 +931,7 @@ emulated vehicle before these steps; the ablation table above is the current pro
    over 2 deg, no collision (3 of 50 before), precision 10/10 (9/10 before); held-out seeds 21-40: moderate 100/100,
    2 of 100 over 2 deg (circling seed 27, 3.7 deg; flying circling seed 23, 5.1), no collision, precision 20/20
    (99/100, 2 of 100 and 19/20 before). Rows "every frame held 30 ms (the lockstep before)" of
-   the plant table (with 20's 0.07 s) repeat the campaign before trial for trial: static seed 3, 24.6 deg; constant
+   the plant table (with 20's 0.07 s) repeat the campaign before (run on `649964b`) trial for trial: static seed 3, 24.6 deg; constant
    velocity seed 3, 6.4; flying circling seed 5, 46.1; precision 9/10, 9.61 s. The rows "commands act at once" (no
    replan time at all): moderate none over 2 deg, precision 9/10.
 One switch was tried and left off: `planner.warm_start_against_disturbance` (the warm start's "do nothing"

@@ -57,11 +57,10 @@ class SitlWireConfig(BaseModel):
     gcs_remote_port: int = Field(default=14550, ge=1, le=65535)
     # Physics steps per socket poll / telemetry tick: 5 ms at 1 kHz keeps 100 Hz ATTITUDE exact.
     chunk_steps: int = Field(default=5, ge=1, le=50)
-    # Lockstep only: the chaser companion's frames reach the vehicle this long after it wrote them, s. In real time
-    # the companion spends its replan (29-30 ms median in the realistic_px4 trials here) between a sample and the
-    # setpoints it answers with, and the vehicle flies the old command meanwhile; a lockstep companion's clock stops
-    # while it computes, so without this its commands act the moment it has them. The target's companion computes
-    # in well under a millisecond: its link is not delayed. 0 = off (the paper's profile).
+    # Lockstep only: every frame of the chaser companion reaches the vehicle this long after it wrote them, s. A
+    # constant transport delay; it over-delays the companion's compute time, which real time spends only after a
+    # replan (lockstep_replan_compute_s models that). Kept to reproduce the lockstep before it
+    # (configs/campaigns/realistic_plant.toml, "every frame held 30 ms"). The target's link is not delayed. 0 = off.
     lockstep_command_delay_s: float = Field(default=0.0, ge=0, le=0.5)
     # Lockstep only: each replan costs the chaser companion this long of vehicle time. A real-time companion answers
     # every position sample at once from its current plan and replans after answering (offboard/app/companion.py),
